@@ -285,6 +285,13 @@ def test_poisson_disk_respects_its_minimum_distance(h, w, density, k_frac, seed,
     assert radius >= poisson_disk_radius_bound(candidates.size, k)
 
 
+def test_poisson_disk_radius_bound_by_hand():
+    # (√(N/(πK)) − 1/√2) / 1.01, at least 1 px: N = 50, K = 1 gives (3.98942280 − 0.70710678)/1.01.
+    assert poisson_disk_radius_bound(50, 1) == pytest.approx(3.24981784, rel=1e-8)
+    assert poisson_disk_radius_bound(400, 4) == pytest.approx(4.88592976, rel=1e-8)
+    assert poisson_disk_radius_bound(10, 5) == 1.0
+
+
 def test_poisson_disk_sampler_spreads_points_further_than_uniform():
     depth, intr, _ = bumpy_scene(48, 64, 7)
     n, k = int(np.count_nonzero(depth)), 40
@@ -372,6 +379,67 @@ def test_sobel_gradient_of_a_ramp():
     magnitude = grey_gradient_magnitude(rgb, blur=0)
     # Sobel = smoothing [1, 2, 1] across × central difference along: gain 4 · 2 · slope.
     np.testing.assert_allclose(magnitude[:, 1:-1], 8 * slope, rtol=1e-6)
+
+
+def sobel_of_a_profile_by_hand(profile, sigma: float) -> np.ndarray:
+    """|Sobel| along the profile of an image that varies along one axis only: the profile
+    blurred by the sampled Gaussian exp(−j²/2σ²), |j| ≤ ⌊4σ + ½⌋ (normalised), with the edge
+    values repeated beyond the ends, then the central difference times 4, the gain of the
+    [1, 2, 1] smoothing across a constant axis."""
+    p = np.asarray(profile, dtype=np.float64)
+    ends = np.arange(p.size)
+    if sigma > 0:
+        radius = int(4 * sigma + 0.5)
+        taps = np.exp(-np.arange(-radius, radius + 1) ** 2 / (2 * sigma**2))
+        taps /= taps.sum()
+        p = np.array([sum(t * p[min(max(c - j, 0), p.size - 1)] for t, j in zip(taps, range(-radius, radius + 1)))
+                      for c in ends])
+    return np.abs(4 * (p[np.minimum(ends + 1, p.size - 1)] - p[np.maximum(ends - 1, 0)]))
+
+
+@pytest.mark.parametrize("blur", [None, 0.0, 0.6, 2.0])
+@pytest.mark.parametrize("axis", [0, 1])
+def test_gradient_magnitude_of_a_one_dimensional_profile_by_hand(blur, axis):
+    # A random grey profile along one axis, the same along the other: the blur (default σ = 1),
+    # the repeated edge at the borders and the Sobel gain follow from the definitions.
+    profile = np.random.default_rng(13).integers(0, 256, 23)
+    expected = sobel_of_a_profile_by_hand(profile, 1.0 if blur is None else blur)
+    grey = np.tile(profile, (9, 1)) if axis == 1 else np.tile(profile[:, None], (1, 9))
+    rgb = np.repeat(grey[..., None], 3, axis=2).astype(np.uint8)
+    magnitude = grey_gradient_magnitude(rgb) if blur is None else grey_gradient_magnitude(rgb, blur)
+    assert magnitude.dtype == np.float32 and magnitude.shape == grey.shape
+    expected = np.tile(expected, (9, 1)) if axis == 1 else np.tile(expected[:, None], (1, 9))
+    np.testing.assert_allclose(magnitude, expected, rtol=1e-6, atol=1e-4)
+    with pytest.raises(ConfigError, match=r"^blur must be a finite number >= 0, got -1"):
+        grey_gradient_magnitude(rgb, -1)
+
+
+@pytest.mark.parametrize("blur", [None, 0.0, 2.5])
+def test_stereo_takes_the_k_strongest_of_distinct_gradients_strongest_first(blur):
+    # A random image: all gradients differ, so the K strongest valid pixels and their order are
+    # unique (ties, as in the test above, would hide a partial or ascending sort or a lost σ).
+    depth, _, rgb = bumpy_scene(16, 20, 12)
+    valid = depth > 0
+    sigma = 1.0 if blur is None else blur
+    magnitude = grey_gradient_magnitude(rgb, sigma)
+    assert np.unique(magnitude[valid]).size == np.count_nonzero(valid)
+    k = 30
+    flat = np.flatnonzero(valid)
+    expected = flat[np.argsort(-magnitude.ravel()[flat])[:k]]
+    other_sigma = flat[np.argsort(-grey_gradient_magnitude(rgb, sigma + 1).ravel()[flat])[:k]]
+    assert set(other_sigma) != set(expected), "σ must matter on this image"
+    spec = "stereo" if blur is None else f"stereo:blur={blur}"
+    result = sample(depth, k, sampler=spec, seed=0, rgb=rgb)
+    np.testing.assert_array_equal(result.rows * 20 + result.cols, expected)
+    # the weights shown are the gradient over its maximum, on valid pixels
+    assert result.weights.dtype == np.float32
+    np.testing.assert_array_equal(result.weights, np.where(valid, magnitude / magnitude.max(), 0))
+    # no texture: all weights 0; one grey level of texture (peak gradient < 1): still peak 1
+    flat_image = np.full_like(rgb, 77)
+    assert (sample(depth, k, sampler="stereo", seed=0, rgb=flat_image).weights == 0).all()
+    flat_image[8, 10] += 1
+    faint = sample(depth, k, sampler="stereo", seed=0, rgb=flat_image).weights
+    assert grey_gradient_magnitude(flat_image).max() < 1 and faint.max() == 1
 
 
 def test_stereo_takes_the_strongest_gradients_and_needs_rgb():
