@@ -22,10 +22,18 @@ import numba
 import numpy as np
 
 from .backprojection import backproject
+from .errors import ConfigError
 from .options import ODD, POSITIVE, Range, check_fields
 from .validation import as_depth, check_intrinsics
 
-__all__ = ["SurfaceNormals", "estimate_normals", "NormalOptions", "DEFAULT_NORMALS", "DEGENERACY_RATIO"]
+__all__ = [
+    "SurfaceNormals", "estimate_normals", "NormalOptions", "DEFAULT_NORMALS", "DEGENERACY_RATIO", "MAX_RADIUS_M",
+    "check_window_fits",
+]
+
+#: Largest radius (metres) of radius mode: a neighbourhood a metre across is no longer a patch
+#: of one surface in an RGB-D frame, and the candidates it spans grow with the radius squared.
+MAX_RADIUS_M = 1.0
 
 #: A neighbourhood whose second eigenvalue is below this fraction of the largest one is
 #: (numerically) a line or a single point: it defines no plane and gets no normal.
@@ -37,7 +45,8 @@ class NormalOptions:
     """How the neighbourhood N(i) of a pixel is chosen (METHOD §2, step 2).
 
     window : odd k ≥ 3, the k×k pixel window of window mode (ignored when ``radius`` is set).
-    radius : metric radius ρ in metres; switches to radius mode. None = window mode.
+    radius : metric radius ρ in metres, at most :data:`MAX_RADIUS_M`; switches to radius mode.
+        None = window mode.
     min_points : a pixel with fewer valid neighbours (itself included) gets no normal (≥ 3:
         a plane needs 3 points; 5 is the paper's value).
     """
@@ -48,6 +57,11 @@ class NormalOptions:
 
     def __post_init__(self):
         check_fields(self)
+        if self.radius is not None and self.radius > MAX_RADIUS_M:
+            raise ConfigError(
+                f"radius {self.radius:g} m is larger than {MAX_RADIUS_M:g} m, more than one surface patch "
+                "(and slow: the cost grows with the radius squared); use a few centimetres, e.g. 0.05"
+            )
 
 
 #: The neighbourhood used unless told otherwise: a 5×5 window, at least 5 points.
@@ -98,9 +112,10 @@ def estimate_normals(
     depth : (H, W) float array, metres; 0, NaN and inf are "no measurement" and never enter
         a neighbourhood. Negative values raise :class:`~geosparse.errors.InvalidDepthError`.
     intrinsics : :class:`~geosparse.Intrinsics` or a spec for :meth:`Intrinsics.parse`.
-    window, radius, min_points : the neighbourhood, see :class:`NormalOptions`. In radius
-        mode candidates are taken from a per-pixel window provably large enough to hold every
-        point within ρ.
+    window, radius, min_points : the neighbourhood, see :class:`NormalOptions`. The window is
+        at most 2·max(H, W) − 1, a window that already holds the whole image from every pixel.
+        In radius mode candidates are taken from a per-pixel window provably large enough to
+        hold every point within ρ.
 
     Returns
     -------
@@ -109,6 +124,8 @@ def estimate_normals(
     depth = as_depth(depth, allow_nonfinite=True)
     intr = check_intrinsics(intrinsics, depth)
     options = NormalOptions(window, radius, min_points)
+    if options.radius is None:
+        check_window_fits(options.window, depth.shape)
     points = backproject(depth, intr)
     valid_depth = depth > 0
     if options.radius is None:
@@ -118,6 +135,18 @@ def estimate_normals(
         out = _radius_pca(points, valid_depth, options.radius, fmax, options.min_points)
     normals, curvature, valid = out
     return SurfaceNormals(normals, curvature, valid, points, options)
+
+
+def check_window_fits(window: int, shape: tuple[int, ...]) -> None:
+    """:class:`ConfigError` for a window beyond 2·max(H, W) − 1 pixels, from where on every
+    window holds the whole image: it would only cost memory (window rows of running sums)."""
+    height, width = shape[-2:]
+    largest = 2 * max(height, width) - 1
+    if window > largest:
+        raise ConfigError(
+            f"window {window} is too large for the {width}x{height} image: a window of {largest} "
+            "already holds the whole image from every pixel; use a small odd window such as 5 or 7"
+        )
 
 
 # ----------------------------------------------------------------------------- kernels

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InvalidDepthError, ShapeMismatchError
+from .errors import ConfigError, InvalidDepthError, Remedy, ShapeMismatchError
 from .intrinsics import Intrinsics
 
-__all__ = ["as_depth", "valid_mask", "check_same_size", "as_rgb"]
+__all__ = ["as_depth", "valid_mask", "check_same_size", "as_rgb", "check_seed"]
 
 
 def as_depth(depth, *, allow_nonfinite: bool = False, name: str = "depth") -> np.ndarray:
@@ -35,7 +35,8 @@ def as_depth(depth, *, allow_nonfinite: bool = False, name: str = "depth") -> np
         if not allow_nonfinite:
             raise InvalidDepthError(
                 f"{name} has {int((~finite).sum())} NaN/inf values; mark missing depth with 0, "
-                "or allow non-finite values explicitly to treat them as missing"
+                "or pass allow_nonfinite=True to treat them as missing",
+                remedies=(Remedy("pass allow_nonfinite=True", "allow_nonfinite", "pass {flag}"),),
             )
         arr = np.where(finite, arr, np.float32(0))
     if (arr < 0).any():
@@ -85,3 +86,17 @@ def check_intrinsics(intrinsics, depth: np.ndarray) -> Intrinsics:
     intr = Intrinsics.parse(intrinsics)
     intr.check_image(depth.shape)
     return intr
+
+
+def check_seed(seed):
+    """``seed`` unchanged if NumPy can seed a generator with it and it is not negative: None,
+    an integer ≥ 0, a sequence of them, or a :class:`numpy.random.SeedSequence`; else
+    :class:`ConfigError` (a negative seed is refused rather than mapped to another number)."""
+    if seed is None or isinstance(seed, np.random.SeedSequence):
+        return seed
+    values = seed if isinstance(seed, (list, tuple)) else [seed]
+    if not values or any(
+        isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0 for v in values
+    ):
+        raise ConfigError(f"seed must be a non-negative integer (or none), got {seed!r}")
+    return seed

@@ -30,12 +30,16 @@ from ..options import parse_spec
 from ..samplers import RECOMMENDED_SAMPLER, available_samplers, sample
 from ..viz import save_preview_png, save_reliability_png
 from .common import (
+    DEPTH_SUFFIXES,
+    PNG,
     add_depth_arguments,
     add_normal_arguments,
     as_background,
-    check_output_suffix,
+    command_outputs,
+    depth_scale_for,
     load_frame,
     normal_options,
+    seed,
 )
 
 
@@ -54,7 +58,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--given", help="the frame's own sparse depth for --sampler given: .npy (metres) or "
                    "16-bit .png (--depth-scale units), 0 = no point")
     add_normal_arguments(p)
-    p.add_argument("--seed", type=int, default=None, help="random seed (same seed, same pixels)")
+    p.add_argument("--seed", type=seed, default=None, help="random seed, >= 0 (same seed, same pixels)")
     p.add_argument("--allow-fewer", action="store_true", help="take all drawable pixels if fewer than K")
     p.add_argument("--out", required=True, help="sparse depth output, .npy (metres) or .png (16-bit, --depth-scale units)")
     p.add_argument("--reliability-out", help="PNG of the sampler's per-pixel weights (geometric samplers)")
@@ -63,29 +67,31 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    check_output_suffix(args.out, (".npy", ".png"), "--out")
-    for option in ("reliability_out", "preview"):
-        if getattr(args, option):
-            check_output_suffix(getattr(args, option), (".png",), f"--{option.replace('_', '-')}")
     if args.given and parse_spec(args.sampler)[0] != "given":
         raise ConfigError(f"--given is read by --sampler given only, not {args.sampler!r}; drop one of them")
-    depth, rgb, intrinsics = load_frame(args)
+    outputs = command_outputs(args, "depth", "rgb", "intrinsics", "labels", "given")
+    out = outputs.file(args.out, "--out", DEPTH_SUFFIXES)
+    weights_out = outputs.file(args.reliability_out, "--reliability-out", PNG) if args.reliability_out else None
+    preview = outputs.file(args.preview, "--preview", PNG) if args.preview else None
+    outputs.check()
+    depth, rgb, intrinsics = load_frame(args, (args.given,))
     labels = load_labels(args.labels) if args.labels else None
     given = None
     if args.given:
-        given = load_depth(args.given, args.depth_scale, allow_nonfinite=args.nonfinite_as_invalid)
+        scale = depth_scale_for(args, args.given, (args.depth,))
+        given = load_depth(args.given, scale, allow_nonfinite=args.nonfinite_as_invalid)
     result = sample(
         depth, args.k, sampler=args.sampler, intrinsics=intrinsics, seed=args.seed, rgb=rgb,
         labels=labels, given=given, allow_fewer=args.allow_fewer, **normal_options(args),
     )
-    save_depth(args.out, result.depth, scale=args.depth_scale or 1000.0)
-    if args.reliability_out:
-        if result.weights is None:
-            print(f"note: sampler {result.sampler!r} uses no weights; no reliability image written")
-        else:
-            save_reliability_png(args.reliability_out, result.weights, f"{result.sampler} weights")
-    if args.preview:
-        save_preview_png(args.preview, as_background(depth, rgb), result.rows, result.cols,
-                         f"{result.sampler}: {result.k} samples")
+    with outputs.commit() as staged:
+        save_depth(staged[out], result.depth, scale=args.depth_scale or 1000.0)
+        if weights_out and result.weights is not None:
+            save_reliability_png(staged[weights_out], result.weights, f"{result.sampler} weights")
+        if preview:
+            save_preview_png(staged[preview], as_background(depth, rgb), result.rows, result.cols,
+                             f"{result.sampler}: {result.k} samples")
+    if weights_out and result.weights is None:
+        print(f"note: sampler {result.sampler!r} uses no weights; no reliability image written")
     print(f"wrote {result.k} samples ({result.sampler}) to {args.out}")
     return 0

@@ -4,7 +4,8 @@
 seed, completes it with every backend, measures it against the GT and appends one JSON record
 per unit to ``out_dir/results.jsonl``. Re-running with the same output folder skips the finished
 units; changing a setting that would mix incompatible results (dataset, its options,
-``sample_from``, ``exclude_sampled``) is refused. A unit's sparse input depends on its
+``sample_from``, ``exclude_sampled``; compared as resolved settings, see
+:mod:`~geosparse.evaluation.resume`) is refused. A unit's sparse input depends on its
 parameters alone (:mod:`geosparse.evaluation.units`). The report and the figures are made
 from the records afterwards (:mod:`geosparse.evaluation.pipeline`).
 
@@ -28,15 +29,16 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..completion import available_backends, get_backend
+from ..completion import check_backend_spec, get_backend
 from ..datasets import Frame, open_dataset
-from ..errors import ConfigError, UnknownNameError, WorkerLostError
+from ..errors import ConfigError, WorkerLostError
 from ..executors import FrameTask
 from ..io import atomic_write
-from ..options import parse_spec
-from ..samplers import SparseSample, available_samplers
+from ..samplers import SparseSample, check_sampler_spec
 from .config import FIXED_SETTINGS, EvaluationConfig
 from .metrics import coverage, depth_metrics, evaluation_mask, sample_error
+from .records import record_problem
+from .resume import changed_settings, read_settings
 from .units import draw_unit_sample, frame_units, prepare_frame, unit_key
 
 __all__ = [
@@ -114,11 +116,14 @@ class ResultsStore:
     """``results.jsonl``: one JSON record per line, appended atomically.
 
     A line cut off by a kill (no final newline) is dropped when the store is opened, so the
-    next append starts on a fresh line.
+    next append starts on a fresh line. A line that is not JSON, or that ``check`` (a function
+    of a parsed line returning what is wrong with it, or None) refuses, raises
+    :class:`ConfigError` with its line number; ``kind`` names what a line should be.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, check: Callable[[object], str | None] | None = None, kind: str = "results record"):
         self.path = Path(path)
+        self.check, self.kind = check, kind
         self._drop_partial_line()
 
     def _drop_partial_line(self) -> None:
@@ -139,11 +144,18 @@ class ResultsStore:
             if not line.strip():
                 continue
             try:
-                records.append(json.loads(line))
+                record = json.loads(line)
             except ValueError:
                 raise ConfigError(
                     f"{self.path} line {number} is not JSON; remove that line to resume"
                 ) from None
+            problem = self.check(record) if self.check else None
+            if problem:
+                raise ConfigError(
+                    f"{self.path} line {number} is not a {self.kind} ({problem}); "
+                    "remove that line to resume"
+                )
+            records.append(record)
         return records
 
     def append(self, record: dict) -> None:
@@ -186,8 +198,8 @@ class RunRecords:
 
 
 def open_backends(config: EvaluationConfig) -> dict:
-    """Backend spec → backend, for every backend of ``config``, once its sampler names are known."""
-    _check_samplers(config.samplers)
+    """Backend spec → backend, for every backend of ``config``, once every spec is checked."""
+    check_specs(config)
     return {spec: get_backend(spec) for spec in config.backends}
 
 
@@ -199,7 +211,7 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
     are appended in the order they arrive; a unit that already has a record from this call,
     or a successful one on disk, is never appended again.
     """
-    store = ResultsStore(out / RESULTS_FILE)
+    store = ResultsStore(out / RESULTS_FILE, check=record_problem)
     _check_compatible(config, out, has_results=bool(store.records()))
     dataset = _open(config)
     frames = _select_frames(dataset, config)
@@ -226,25 +238,44 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
     return RunRecords(store.records(), frames, dataset, n_pending)
 
 
-def _check_samplers(samplers: Sequence[str]) -> None:
-    known = available_samplers()
-    for spec in samplers:
-        name = parse_spec(spec)[0]
-        if name not in known:
-            raise UnknownNameError(f"unknown sampler {name!r} in {spec!r}; choose one of {', '.join(known)}")
-
-
 @contextlib.contextmanager
 def exclusive(out: Path) -> Iterator[None]:
-    """Hold the lock of the output folder ``out``; a second evaluation into it is refused."""
-    with open(out / LOCK_FILE, "w") as fh:
+    """Hold the fcntl lock of ``out/.lock`` while the block runs, then remove the file: a
+    second evaluation into ``out`` is refused.
+
+    The kernel drops an fcntl lock when its process ends, however it ends, so a ``.lock`` left
+    by a killed run locks nothing and is reused. The file is removed while still locked; a run
+    that opened it just before then finds, once it holds the lock, that the path names another
+    file (or none) and starts over, so two runs never hold locks on different files.
+    """
+    path = out / LOCK_FILE
+    while True:
+        fh = open(path, "a")
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
+            fh.close()
             raise ConfigError(
                 f"another evaluation is writing to {out}; wait for it or use another --out"
             ) from None
+        if _names_file(path, fh):
+            break
+        fh.close()
+    try:
         yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+        fh.close()
+
+
+def _names_file(path: Path, fh) -> bool:
+    try:
+        named = os.stat(path)
+    except FileNotFoundError:
+        return False
+    held = os.fstat(fh.fileno())
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
 
 
 def _check_compatible(config: EvaluationConfig, out: Path, has_results: bool) -> None:
@@ -254,10 +285,9 @@ def _check_compatible(config: EvaluationConfig, out: Path, has_results: bool) ->
         return
     if not path.is_file():
         raise ConfigError(f"{out} has {RESULTS_FILE} but no {CONFIG_FILE}; use another --out")
-    stored, wanted = json.loads(path.read_text()), config.fixed_settings()
-    changed = [n for n in FIXED_SETTINGS if stored.get(n) != wanted[n]]
+    changed = changed_settings(read_settings(path), config.fixed_settings(), FIXED_SETTINGS)
     if changed:
-        details = "; ".join(f"{n}: was {stored.get(n)!r}, now {wanted[n]!r}" for n in changed)
+        details = "; ".join(changed)
         raise ConfigError(
             f"{out} holds results made with other settings ({details}); "
             "use another --out, or the original settings to resume"
@@ -377,13 +407,13 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
 
 # ----------------------------------------------------------------------------- executor job
 def check_specs(config: EvaluationConfig) -> None:
-    """Refuse unknown sampler and backend names without building anything (no weights load)."""
-    _check_samplers(config.samplers)
-    known = available_backends()
+    """Refuse an unknown sampler or backend, or an option one of them does not declare or a
+    value that does not fit it, before any unit runs and without building anything (no
+    weights load, nothing is drawn)."""
+    for spec in config.samplers:
+        check_sampler_spec(spec)
     for spec in config.backends:
-        name = parse_spec(spec)[0]
-        if name not in known:
-            raise UnknownNameError(f"unknown completion backend {name!r}; choose one of {', '.join(known)}")
+        check_backend_spec(spec)
 
 
 @dataclass
