@@ -6,21 +6,33 @@ p_i (radius mode). With μ the neighbours' mean and C = (1/|N|) Σ (p_j − μ)(
 eigenvalues λ1 ≤ λ2 ≤ λ3 give the normal n = v1 and the curvature κ = λ1 / (λ1 + λ2 + λ3);
 n is flipped so that nᵀp < 0 (it faces the camera).
 
-Window mode sums the ten moments (count, Σp, Σppᵀ) with separable running sums, so its cost
-does not depend on k; the 3×3 eigenproblem is solved in closed form (trigonometric
-eigenvalues, eigenvector from cross products of the rows of C − λ1·I). Both run as numba
-kernels parallel over image rows.
+Both modes run as one fused numba pass from the depth map: back-projection, neighbourhood
+moments (count, Σp, Σppᵀ), the 3×3 eigenproblem and the view cosine |nᵀp|/‖p‖ of the
+reliability score (kept with the normals, so that the score costs a copy), with no
+(H, W, 3) float64 intermediate.
+
+- Window mode keeps the ten moments of each column's k rows as running sums (a row enters,
+  the row k above leaves), in float64 about a reference point near the data; the k×k sums
+  of a row add k of those columns. The covariance, divided by its trace, is solved for a
+  chunk of pixels at a time in loops the compiler vectorises: λ1 by Halley steps on the
+  characteristic cubic in float32 and one float64 Newton step (the trigonometric solution
+  for the few that have not converged), the eigenvector as the largest cross product of
+  the rows of C − λ1·I, in float64.
+- Radius mode visits, for each pixel, a window provably large enough to hold every point
+  within ρ and adds the moments of those closer than ρ with a branch-free inner loop.
+
+The image is cut into horizontal bands, one per numba thread; one thread runs serially.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
-from .backprojection import backproject
+from .backprojection import pixel_rays
 from .errors import ConfigError
 from .validation import as_depth, check_intrinsics
 
@@ -48,14 +60,22 @@ class SurfaceNormals:
     curvature: np.ndarray
     valid: np.ndarray
     points: np.ndarray
+    #: (H, W) float32 |nᵀv| as computed with the normals (None: computed when asked for).
+    _cosine: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.valid.shape
 
     def view_cosine(self, power: float = 1.0) -> np.ndarray:
-        """(H, W) float32 ``|nᵀv|^power`` with v = p/‖p‖ the unit viewing ray; 0 where not valid."""
-        return _view_cosine_power(self.normals, self.points, self.valid, float(power))
+        """(H, W) float32 ``|nᵀv|^power`` with v = p/‖p‖ the unit viewing ray; 0 where not valid.
+
+        Returns a new array on every call.
+        """
+        power = float(power)
+        if self._cosine is None:
+            return _view_cosine_power(self.normals, self.points, self.valid, power)
+        return self._cosine**power  # ndarray's fast paths for 1 (a copy) and 2 (a square)
 
 
 def estimate_normals(
@@ -85,15 +105,27 @@ def estimate_normals(
     depth = as_depth(depth, allow_nonfinite=True)
     intr = check_intrinsics(intrinsics, depth)
     _check_options(window, radius, min_points)
-    points = backproject(depth, intr)
-    valid_depth = depth > 0
+    height, width = depth.shape
+    xn, yn = pixel_rays(height, width, intr)
+    # the rays in float32, as backproject() multiplies them, so that points agree bit for bit
+    xn = np.ascontiguousarray(xn.ravel(), dtype=np.float32)
+    yn = np.ascontiguousarray(yn.ravel(), dtype=np.float32)
+    out = _allocate(height, width)
+    bands = _row_bands(height)
     if radius is None:
-        out = _window_pca(points, valid_depth, window // 2, min_points)
+        ref = _reference_point(depth, xn, yn)
+        args = (depth, xn, yn, int(window) // 2, int(min_points), ref)
+        kernels = (_window_band, _window_bands)
     else:
-        fmax = max(intr.fx, intr.fy)
-        out = _radius_pca(points, valid_depth, float(radius), fmax, min_points)
-    normals, curvature, valid = out
-    return SurfaceNormals(normals, curvature, valid, points)
+        planes = _radius_planes(depth, xn, yn)
+        args = (planes, depth, xn, yn, float(radius), intr.fx, intr.fy, int(min_points))
+        kernels = (_radius_band, _radius_bands)
+    if bands.shape[0] == 1:
+        kernels[0](*args, 0, height, *out)
+    else:
+        kernels[1](*args, bands, *out)
+    points, normals, curvature, valid, cosine = out
+    return SurfaceNormals(normals, curvature, valid, points, cosine)
 
 
 def _check_options(window: int, radius: float | None, min_points: int) -> None:
@@ -106,70 +138,122 @@ def _check_options(window: int, radius: float | None, min_points: int) -> None:
         raise ConfigError(f"min_points must be an integer >= 3 (a plane needs 3 points), got {min_points!r}")
 
 
-# ----------------------------------------------------------------------------- kernels
-@numba.njit(cache=True)
-def _view_cosine_power(normals, points, valid, power):
-    # serial: ≈ 0.5 ms at 640×480, less than waking a thread pool on a busy machine
-    height, width = valid.shape
-    out = np.zeros((height, width), dtype=np.float32)
-    for v in range(height):
-        for u in range(width):
-            if not valid[v, u]:
-                continue
-            px, py, pz = points[v, u, 0], points[v, u, 1], points[v, u, 2]
-            dot = abs(normals[v, u, 0] * px + normals[v, u, 1] * py + normals[v, u, 2] * pz)
-            cos = min(dot / math.sqrt(px * px + py * py + pz * pz), 1.0)
-            if power == 1.0:
-                out[v, u] = cos
-            elif power == 2.0:
-                out[v, u] = cos * cos
-            else:
-                out[v, u] = cos**power
-    return out
+def _allocate(height: int, width: int) -> tuple[np.ndarray, ...]:
+    """points, normals, curvature, valid, cosine (C-contiguous, written by the kernels).
+
+    They are carved out of one block: large enough for the allocator to hand out huge
+    pages, so that first touching the fresh memory costs a few page faults, not thousands
+    (about as long as the normals themselves took otherwise).
+    """
+    layout = (  # float32 ones first, so that every array is aligned
+        ((height, width, 3), np.float32), ((height, width, 3), np.float32),
+        ((height, width), np.float32), ((height, width), np.float32), ((height, width), np.bool_),
+    )
+    sizes = [math.prod(shape) * np.dtype(dtype).itemsize for shape, dtype in layout]
+    block = np.empty(sum(sizes), dtype=np.uint8)
+    arrays, start = [], 0
+    for (shape, dtype), size in zip(layout, sizes):
+        arrays.append(block[start : start + size].view(dtype).reshape(shape))
+        start += size
+    points, normals, curvature, cosine, valid = arrays
+    return points, normals, curvature, valid, cosine
 
 
-@numba.njit(cache=True)
-def _covariance(n, m1x, m1y, m1z, sxx, sxy, sxz, syy, syz, szz):
-    """The six entries of C = E[ppᵀ] − μμᵀ from the count, sums and sums of products."""
-    inv = 1.0 / n
-    mx, my, mz = m1x * inv, m1y * inv, m1z * inv
-    return (sxx * inv - mx * mx, sxy * inv - mx * my, sxz * inv - mx * mz,
-            syy * inv - my * my, syz * inv - my * mz, szz * inv - mz * mz)
+#: Rows a band should have at least, so that its halo of k − 1 rows stays a small overhead.
+_MIN_BAND_ROWS = 32
 
 
-@numba.njit(cache=True)
-def _invariants(a00, a01, a02, a11, a12, a22):
-    """trace, sum of principal 2×2 minors, determinant: f(λ) = λ³ − tr·λ² + c2·λ − det."""
-    trace = a00 + a11 + a22
+def _row_bands(height: int) -> np.ndarray:
+    """(B, 2) int64 row ranges [start, stop), one per numba thread (fewer for small images)."""
+    count = max(1, min(numba.get_num_threads(), height // _MIN_BAND_ROWS))
+    edges = np.linspace(0, height, count + 1).round().astype(np.int64)
+    return np.stack([edges[:-1], edges[1:]], axis=1)
+
+
+# ----------------------------------------------------------------------------- eigen-solve
+# Helpers of the per-pixel solve, written without early exits and inlined into the loops
+# over a chunk of pixels, so that those loops vectorise.
+# error_model="numpy": no zero-division checks, so loops vectorise; "contract": fused multiply-adds
+_JIT = dict(cache=True, error_model="numpy", fastmath={"contract"})
+_INLINE = dict(_JIT, inline="always")
+
+
+@numba.njit(**_INLINE)
+def _normalised_covariance(n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz):
+    """C/tr(C) from a neighbourhood's count, sums and sums of products, and its invariants.
+
+    n²·C = n·Σppᵀ − Σp·Σpᵀ needs no division by n; dividing by its trace leaves the
+    eigenvectors, makes the eigenvalues sum to 1 (so λ1 is the curvature) and keeps every
+    later quantity near 1 in magnitude. Returns a00, a01, a02, a11, a12, a22, c2 (sum of the
+    principal 2×2 minors), det and whether the trace was positive.
+    """
+    m00, m01, m02 = n * sxx - sx * sx, n * sxy - sx * sy, n * sxz - sx * sz
+    m11, m12, m22 = n * syy - sy * sy, n * syz - sy * sz, n * szz - sz * sz
+    trace = m00 + m11 + m22
+    spread = trace > 0.0
+    inv = 1.0 / trace if spread else 0.0
+    a00, a01, a02, a11, a12, a22 = m00 * inv, m01 * inv, m02 * inv, m11 * inv, m12 * inv, m22 * inv
     c2 = a00 * a11 - a01 * a01 + a00 * a22 - a02 * a02 + a11 * a22 - a12 * a12
     det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
-    return trace, c2, det
+    return a00, a01, a02, a11, a12, a22, c2, det, spread
 
 
-#: Halley steps taken before falling back to the trigonometric formula, and the step size
-#: (relative to the trace) below which the root counts as converged: Halley converges
+#: Halley steps toward λ1, and the size of a step (relative to the trace) below which the
+#: root counts as converged (else the trigonometric formula is used): Halley converges
 #: cubically, so the error left after such a step is far below float64 resolution.
 _ROOT_STEPS = 5
 _ROOT_TOLERANCE = 1e-6
 
 
-@numba.njit(cache=True)
-def _halley_step(lam, trace, c2, det):
-    """One Halley step toward the smallest root of f; 0 where it cannot be taken.
+# float32 constants: they keep float32 arithmetic in float32 and widen in float64 arithmetic
+_ZERO, _ONE, _TWO, _THREE, _SIX, _TINY = (np.float32(c) for c in (0.0, 1.0, 2.0, 3.0, 6.0, 1e-30))
+
+
+@numba.njit(**_INLINE)
+def _halley_step(lam, c2, det):
+    """One Halley step toward the smallest root of f(λ) = λ³ − λ² + c2·λ − det (the
+    characteristic polynomial of a trace-1 covariance), in the precision of the arguments;
+    0 where it cannot be taken.
 
     All roots of f are real and ≥ 0, so the iteration started at 0 climbs to λ1 from
     below, in 3–5 steps on surface patches: much cheaper than acos and cos.
     """
-    f = ((lam - trace) * lam + c2) * lam - det
-    df = (3.0 * lam - 2.0 * trace) * lam + c2
-    denominator = 2.0 * df * df - f * (6.0 * lam - 2.0 * trace)
-    return 2.0 * f * df / denominator if denominator > 0.0 else 0.0
+    f = ((lam - _ONE) * lam + c2) * lam - det
+    df = (_THREE * lam - _TWO) * lam + c2
+    denominator = _TWO * df * df - f * (_SIX * lam - _TWO)
+    usable = denominator > _TINY
+    return _TWO * f * df / (denominator if usable else _ONE) if usable else _ZERO
 
 
-@numba.njit(cache=True)
-def _smallest_root_trigonometric(trace, c2, det):
-    """Smallest eigenvalue by the trigonometric solution of the cubic (any eigengap)."""
-    q = trace / 3.0
+@numba.njit(**_INLINE)
+def _newton_polish(lam, c2, det):
+    """λ after one Newton step on f: a float32-accurate root becomes float64-accurate."""
+    f = ((lam - 1.0) * lam + c2) * lam - det
+    df = (3.0 * lam - 2.0) * lam + c2
+    return lam - f / df if df > 1e-30 else lam
+
+
+@numba.njit(**_INLINE)
+def _smallest_root(c2, det):
+    """λ1 of a trace-1 covariance from its invariants: Halley steps from 0, the
+    trigonometric formula if they have not converged."""
+    if not (det > 0.0):
+        return 0.0
+    lam = 0.0
+    for _ in range(_ROOT_STEPS):
+        step = _halley_step(lam, c2, det)
+        lam -= step
+        if -step <= _ROOT_TOLERANCE:
+            return lam
+    return _trigonometric_root(c2, det)
+
+
+@numba.njit(**_JIT)
+def _trigonometric_root(c2, det):
+    """λ1 of a trace-1 covariance by the trigonometric solution of the cubic (any eigengap)."""
+    if not (det > 0.0):
+        return 0.0
+    q = 1.0 / 3.0
     p = math.sqrt(max(q * q - c2 / 3.0, 0.0))
     if p <= 0.0:
         return q
@@ -178,33 +262,20 @@ def _smallest_root_trigonometric(trace, c2, det):
     return max(q + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0), 0.0)
 
 
-@numba.njit(cache=True)
-def _smallest_root(trace, c2, det):
-    """λ1 of a positive semi-definite 3×3 matrix from its invariants."""
-    if not (det > 0.0):
-        return 0.0
-    lam = 0.0
-    for _ in range(_ROOT_STEPS):
-        step = _halley_step(lam, trace, c2, det)
-        lam -= step
-        if -step <= _ROOT_TOLERANCE * trace:
-            return lam
-    return _smallest_root_trigonometric(trace, c2, det)
-
-
-@numba.njit(cache=True)
-def _eigenvector(a00, a01, a02, a11, a12, a22, trace, c2, lam1):
-    """Unit eigenvector of λ1 and the curvature λ1/tr; ok False if no plane is spanned.
+@numba.njit(**_INLINE)
+def _oriented_normal(a00, a01, a02, a11, a12, a22, c2, lam1, usable, px, py, pz):
+    """Unit eigenvector of λ1 facing the camera, curvature and view cosine of point p.
 
     The rows of C − λ1·I span the plane orthogonal to v1, so the largest of their cross
-    products (the columns of its adjugate) is v1. λ2 and λ3 solve x² − (tr − λ1)·x +
-    (c2 − λ1·(tr − λ1)) = 0.
+    products (the columns of its adjugate) is v1. λ2 and λ3 are the roots of
+    x² − rest·x + prod (rest = 1 − λ1, prod = c2 − λ1·rest); the neighbourhood spans a plane
+    unless λ2 ≤ DEGENERACY_RATIO·λ3, i.e. prod·(1 + r)² ≤ r·rest², since prod/rest² =
+    t/(1 + t)² grows with t = λ2/λ3. Returns nx, ny, nz, κ, cos θ, ok (zeros unless ok).
     """
-    rest = trace - lam1
+    rest = 1.0 - lam1
     prod = c2 - lam1 * rest
-    lam3 = 0.5 * (rest + math.sqrt(max(rest * rest - 4.0 * prod, 0.0)))
-    if not (trace > 0.0) or rest - lam3 <= DEGENERACY_RATIO * lam3:
-        return 0.0, 0.0, 0.0, 0.0, False
+    ratio = DEGENERACY_RATIO
+    planar = prod * ((1.0 + ratio) * (1.0 + ratio)) > ratio * rest * rest
     r0x, r0y, r0z = a00 - lam1, a01, a02
     r1x, r1y, r1z = a01, a11 - lam1, a12
     r2x, r2y, r2z = a02, a12, a22 - lam1
@@ -214,224 +285,330 @@ def _eigenvector(a00, a01, a02, a11, a12, a22, trace, c2, lam1):
     d0 = c0x * c0x + c0y * c0y + c0z * c0z
     d1 = c1x * c1x + c1y * c1y + c1z * c1z
     d2 = c2x * c2x + c2y * c2y + c2z * c2z
-    if d0 >= d1 and d0 >= d2:
-        vx, vy, vz, d = c0x, c0y, c0z, d0
-    elif d1 >= d2:
-        vx, vy, vz, d = c1x, c1y, c1z, d1
-    else:
-        vx, vy, vz, d = c2x, c2y, c2z, d2
-    if not (d > 0.0):
-        return 0.0, 0.0, 0.0, 0.0, False
-    s = 1.0 / math.sqrt(d)
-    return vx * s, vy * s, vz * s, lam1 / trace, True
+    first = (d0 >= d1) & (d0 >= d2)
+    second = (not first) & (d1 >= d2)
+    vx = c0x if first else (c1x if second else c2x)
+    vy = c0y if first else (c1y if second else c2y)
+    vz = c0z if first else (c1z if second else c2z)
+    d = d0 if first else (d1 if second else d2)
+    ok = usable & planar & (d > 0.0)
+    scale = 1.0 / math.sqrt(d if ok else 1.0)
+    dot = (vx * px + vy * py + vz * pz) * scale
+    flip = (-scale if dot > 0.0 else scale) if ok else 0.0
+    norm = math.sqrt(np.float32(px * px + py * py + pz * pz))
+    cos = min(np.float32(abs(dot)) / (norm if ok else np.float32(1.0)), np.float32(1.0))
+    return vx * flip, vy * flip, vz * flip, (lam1 if ok else 0.0), (cos if ok else np.float32(0.0)), ok
 
 
-@numba.njit(cache=True)
-def _pca_from_moments(n, m1x, m1y, m1z, sxx, sxy, sxz, syy, syz, szz, min_points):
-    """(nx, ny, nz, curvature, ok) of one neighbourhood from its moments."""
-    if n < min_points:
-        return 0.0, 0.0, 0.0, 0.0, False
-    a00, a01, a02, a11, a12, a22 = _covariance(n, m1x, m1y, m1z, sxx, sxy, sxz, syy, syz, szz)
-    trace, c2, det = _invariants(a00, a01, a02, a11, a12, a22)
-    return _eigenvector(a00, a01, a02, a11, a12, a22, trace, c2, _smallest_root(trace, c2, det))
+@numba.njit(**_JIT)
+def _normal_from_moments(n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz, px, py, pz, min_points):
+    """(nx, ny, nz, κ, cos θ, ok) of one neighbourhood; the scalar path (radius mode)."""
+    a00, a01, a02, a11, a12, a22, c2, det, spread = _normalised_covariance(
+        n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz
+    )
+    lam1 = _smallest_root(c2, det)
+    usable = spread & (n >= min_points) & (pz > 0.0)
+    return _oriented_normal(a00, a01, a02, a11, a12, a22, c2, lam1, usable, px, py, pz)
 
 
-@numba.njit(cache=True)
-def _mean_valid_point(points, valid):
-    """Mean of the valid points, float64 (3,); the moments are taken about it for accuracy."""
-    height, width = valid.shape
-    sx = sy = sz = 0.0
-    n = 0
-    for v in range(height):
-        for u in range(width):
-            if valid[v, u]:
-                sx += points[v, u, 0]
-                sy += points[v, u, 1]
-                sz += points[v, u, 2]
-                n += 1
-    ref = np.zeros(3)
-    if n > 0:
-        ref[0], ref[1], ref[2] = sx / n, sy / n, sz / n
-    return ref
+# ----------------------------------------------------------------------------- window mode
+@numba.njit(**_JIT)
+def _reference_point(depth, xn, yn):
+    """float64 (3,) mean of the valid points of every 4th row and column (their overall
+    mean if none): the moments are taken about it, so that they cancel little."""
+    height, width = depth.shape
+    for stride in (4, 1):
+        n = 0
+        sx = sy = sz = 0.0
+        for v in range(0, height, stride):
+            for u in range(0, width, stride):
+                z = depth[v, u]
+                if z > 0:
+                    sx += xn[u] * z
+                    sy += yn[v] * z
+                    sz += z
+                    n += 1
+        if n > 0:
+            return np.array([sx / n, sy / n, sz / n])
+    return np.zeros(3)
 
 
-@numba.njit(cache=True)
-def _orient_and_store(normals, curvature, ok, v, u, nx, ny, nz, kappa, px, py, pz):
-    if nx * px + ny * py + nz * pz > 0.0:
-        nx, ny, nz = -nx, -ny, -nz
-    normals[v, u, 0] = nx
-    normals[v, u, 1] = ny
-    normals[v, u, 2] = nz
-    curvature[v, u] = kappa
-    ok[v, u] = True
+@numba.njit(**_INLINE)
+def _moments(z, ray_x, ray_y, ref, weight):
+    """The ten moments (count, x, y, z, xx, xy, xz, yy, yz, zz) about ``ref`` of the float32
+    point of depth z on the ray (ray_x, ray_y, 1), in float64, times ``weight`` (0 without
+    depth)."""
+    w = weight if z > 0 else 0.0
+    x = np.float64(ray_x * z) - ref[0]
+    y = np.float64(ray_y * z) - ref[1]
+    c = np.float64(z) - ref[2]
+    wx, wy, wc = w * x, w * y, w * c
+    return w, wx, wy, wc, wx * x, wx * y, wx * c, wy * y, wy * c, wc * c
 
 
-_COLUMN_BLOCK = 64
+@numba.njit(**_JIT)
+def _update_columns(depth, xn, yn, ref, entering, leaving, half, columns):
+    """Add the moments of row ``entering`` to the column sums and subtract those of row
+    ``leaving`` (either −1: none). Column u is ``columns[:, u + half]``; the h columns on
+    either side stay 0."""
+    w_in = 1.0 if entering >= 0 else 0.0
+    w_out = -1.0 if leaving >= 0 else 0.0
+    r_in, r_out = max(entering, 0), max(leaving, 0)
+    y_in, y_out = yn[r_in], yn[r_out]
+    z_in, z_out = depth[r_in], depth[r_out]
+    # numba wraps negative indices around; an offset the compiler knows is ≥ 0 keeps that
+    # select, which would turn the vectorised loads and stores into gathers, out of the loop
+    offset = max(half, 0)
+    for u in range(depth.shape[1]):
+        m0, m1, m2, m3, m4, m5, m6, m7, m8, m9 = _moments(z_in[u], xn[u], y_in, ref, w_in)
+        o0, o1, o2, o3, o4, o5, o6, o7, o8, o9 = _moments(z_out[u], xn[u], y_out, ref, w_out)
+        j = u + offset
+        columns[0, j] += m0 + o0
+        columns[1, j] += m1 + o1
+        columns[2, j] += m2 + o2
+        columns[3, j] += m3 + o3
+        columns[4, j] += m4 + o4
+        columns[5, j] += m5 + o5
+        columns[6, j] += m6 + o6
+        columns[7, j] += m7 + o7
+        columns[8, j] += m8 + o8
+        columns[9, j] += m9 + o9
 
 
-def _window_pca(points, valid, half, min_points):
-    ref = _mean_valid_point(points, valid)
-    return _window_pca_kernel(points, valid, half, min_points, ref, _COLUMN_BLOCK)
+@numba.njit(**_JIT)
+def _store_points(depth, xn, yn, r, points):
+    ray_y = yn[r]
+    z_row, block = depth[r], points[r]
+    for u in range(depth.shape[1]):
+        z = z_row[u]
+        block[u, 0] = xn[u] * z
+        block[u, 1] = ray_y * z
+        block[u, 2] = z
 
 
-@numba.njit(cache=True)
-def _row_moments(points, valid, ref, v, u0, u1, half, prefix, out):
-    """Moments (about ``ref``) of row ``v`` summed over each 1×(2h+1) window, u in [u0, u1)."""
-    width = valid.shape[1]
-    lo = max(u0 - half, 0)
-    hi = min(u1 + half, width)
+#: Pixels solved together. Their working values lie in one flat scratch array, quantity q
+#: of lane i at ``q * _CHUNK + i``: constant offsets, so that the compiler sees that the
+#: quantities do not overlap and vectorises the loops over a chunk.
+_CHUNK = 128
+(_N, _SX, _SY, _SZ, _SXX, _SXY, _SXZ, _SYY, _SYZ, _SZZ, _PX, _PY, _PZ,
+ _A00, _A01, _A02, _A11, _A12, _A22, _C2, _DET, _USABLE, _LAMBDA, _LATE,
+ _NX, _NY, _NZ, _KAPPA, _COS, _OK) = range(30)
+_SCRATCH_ROWS = 30
+_C2_32, _DET_32, _LAMBDA_32, _STEP_32 = range(4)  # the float32 scratch of the Halley steps
+_SCRATCH32_ROWS = 4
+
+
+@numba.njit(**_JIT)
+def _load_window_sums(columns, half, u0, m, s):
+    """Sums over the k columns around pixels u0 … u0 + m − 1 into ``s`` (lanes m … _CHUNK − 1
+    get empty windows). Windows of 3, 5 and 7 add their columns directly, vectorised; wider
+    ones keep a running sum, whose cost does not grow with k."""
     for c in range(10):
-        prefix[0, c] = 0.0
-    for u in range(lo, hi):
-        i = u - lo
-        for c in range(10):
-            prefix[i + 1, c] = prefix[i, c]
-        if valid[v, u]:
-            x = points[v, u, 0] - ref[0]
-            y = points[v, u, 1] - ref[1]
-            z = points[v, u, 2] - ref[2]
-            prefix[i + 1, 0] += 1.0
-            prefix[i + 1, 1] += x
-            prefix[i + 1, 2] += y
-            prefix[i + 1, 3] += z
-            prefix[i + 1, 4] += x * x
-            prefix[i + 1, 5] += x * y
-            prefix[i + 1, 6] += x * z
-            prefix[i + 1, 7] += y * y
-            prefix[i + 1, 8] += y * z
-            prefix[i + 1, 9] += z * z
-    for u in range(u0, u1):
-        a = max(u - half, 0) - lo
-        b = min(u + half + 1, width) - lo
-        for c in range(10):
-            out[u - u0, c] = prefix[b, c] - prefix[a, c]
+        row = columns[c, u0:]  # a view indexed from 0: the compiler knows no index is negative
+        out = s[c * _CHUNK : (c + 1) * _CHUNK]
+        if half == 1:
+            for i in range(m):
+                out[i] = row[i] + row[i + 1] + row[i + 2]
+        elif half == 2:
+            for i in range(m):
+                out[i] = row[i] + row[i + 1] + row[i + 2] + row[i + 3] + row[i + 4]
+        elif half == 3:
+            for i in range(m):
+                out[i] = row[i] + row[i + 1] + row[i + 2] + row[i + 3] + row[i + 4] + row[i + 5] + row[i + 6]
+        else:
+            total = 0.0
+            for j in range(2 * half + 1):
+                total += row[j]
+            for i in range(m):
+                out[i] = total
+                total += row[i + 2 * half + 1] - row[i]
+        out[m:] = 0.0
 
 
-@numba.njit(cache=True, parallel=True)
-def _window_pca_kernel(points, valid, half, min_points, ref, block):
-    """PCA of every k×k window from running sums of the ten moments.
+@numba.njit(**_JIT)
+def _load_points(depth, xn, yn, v, u0, m, s):
+    ray_y = yn[v]
+    z_row, x_rays = depth[v, u0 : u0 + m], xn[u0 : u0 + m]
+    px, py, pz = s[_PX * _CHUNK : (_PX + 1) * _CHUNK], s[_PY * _CHUNK : (_PY + 1) * _CHUNK], s[_PZ * _CHUNK : (_PZ + 1) * _CHUNK]
+    for i in range(m):
+        z = z_row[i]
+        px[i] = x_rays[i] * z
+        py[i] = ray_y * z
+        pz[i] = z
+    px[m:] = 0.0
+    py[m:] = 0.0
+    pz[m:] = 0.0
 
-    Each thread owns a block of columns and walks down the image, keeping the row-window
-    sums of the last k rows in a ring buffer; the k×k sums are a running total of them.
+
+@numba.njit(**_JIT)
+def _solve_chunk(s, s32, min_points):
+    """Normal, curvature, view cosine and validity of every lane of a loaded chunk.
+
+    Each stage is a loop over all lanes, whose vectorised iterations are independent and
+    overlap (a per-lane loop of Halley steps would chain their latencies). The Halley
+    steps run in float32, eight lanes a vector and with cheap divisions (``s32`` holds
+    their operands), and one float64 Newton step restores full precision; the few lanes
+    whose iteration has not converged get the trigonometric root.
     """
-    height, width = valid.shape
-    k = 2 * half + 1
-    normals = np.zeros((height, width, 3), dtype=np.float32)
-    curvature = np.zeros((height, width), dtype=np.float32)
-    ok = np.zeros((height, width), dtype=np.bool_)
-    n_blocks = (width + block - 1) // block
-    for b in numba.prange(n_blocks):
-        u0 = b * block
-        u1 = min(u0 + block, width)
-        bw = u1 - u0
-        acc = np.zeros((bw, 10), dtype=np.float64)
-        ring = np.zeros((k, bw, 10), dtype=np.float64)
-        prefix = np.empty((bw + 2 * half + 1, 10), dtype=np.float64)
-        cov = np.empty((9, bw), dtype=np.float64)
-        roots = np.empty((2, bw), dtype=np.float64)
-        for r in range(height + half):
-            slot = r % k
-            if r >= k:
-                for i in range(bw):
-                    for c in range(10):
-                        acc[i, c] -= ring[slot, i, c]
-            if r < height:
-                _row_moments(points, valid, ref, r, u0, u1, half, prefix, ring[slot])
-                for i in range(bw):
-                    for c in range(10):
-                        acc[i, c] += ring[slot, i, c]
-            else:
-                ring[slot] = 0.0
-            v = r - half
-            if v >= 0:
-                _pca_row(acc, points, valid, v, u0, min_points, cov, roots, normals, curvature, ok)
-    return normals, curvature, ok
-
-
-@numba.njit(cache=True)
-def _pca_row(acc, points, valid, v, u0, min_points, cov, roots, normals, curvature, ok):
-    """PCA of the windows of one row segment, the root finding vectorised across pixels.
-
-    The Halley steps and the eigenvectors are computed for every pixel of the segment in
-    loops without early exits, so the compiler can vectorise them; pixels whose last Halley
-    step was not yet small get the trigonometric root instead, and only valid pixels are
-    stored. ``cov`` is scratch space: covariance and invariants, then the results.
-    """
-    bw = acc.shape[0]
-    for i in range(bw):
-        n = acc[i, 0]
-        if n < min_points:
-            n = 1.0  # placeholder moments; such pixels are skipped below
-        a00, a01, a02, a11, a12, a22 = _covariance(
-            n, acc[i, 1], acc[i, 2], acc[i, 3], acc[i, 4], acc[i, 5], acc[i, 6], acc[i, 7], acc[i, 8], acc[i, 9]
+    for i in range(_CHUNK):
+        n = s[_N * _CHUNK + i]
+        a00, a01, a02, a11, a12, a22, c2, det, spread = _normalised_covariance(
+            n, s[_SX * _CHUNK + i], s[_SY * _CHUNK + i], s[_SZ * _CHUNK + i], s[_SXX * _CHUNK + i],
+            s[_SXY * _CHUNK + i], s[_SXZ * _CHUNK + i], s[_SYY * _CHUNK + i], s[_SYZ * _CHUNK + i],
+            s[_SZZ * _CHUNK + i],
         )
-        trace, c2, det = _invariants(a00, a01, a02, a11, a12, a22)
-        cov[0, i], cov[1, i], cov[2, i], cov[3, i], cov[4, i], cov[5, i] = a00, a01, a02, a11, a12, a22
-        cov[6, i], cov[7, i], cov[8, i] = trace, c2, det
-        roots[0, i] = 0.0
+        s[_A00 * _CHUNK + i], s[_A01 * _CHUNK + i], s[_A02 * _CHUNK + i] = a00, a01, a02
+        s[_A11 * _CHUNK + i], s[_A12 * _CHUNK + i], s[_A22 * _CHUNK + i] = a11, a12, a22
+        s[_C2 * _CHUNK + i], s[_DET * _CHUNK + i] = c2, det
+        s32[_C2_32 * _CHUNK + i], s32[_DET_32 * _CHUNK + i] = np.float32(c2), np.float32(det)
+        s32[_LAMBDA_32 * _CHUNK + i] = 0.0
+        usable = spread & (n >= min_points) & (s[_PZ * _CHUNK + i] > 0.0)
+        s[_USABLE * _CHUNK + i] = 1.0 if usable else 0.0
     for _ in range(_ROOT_STEPS):
-        for i in range(bw):
-            step = _halley_step(roots[0, i], cov[6, i], cov[7, i], cov[8, i])
-            roots[0, i] -= step
-            roots[1, i] = step
-    for i in range(bw):
-        if cov[8, i] > 0.0 and -roots[1, i] > _ROOT_TOLERANCE * cov[6, i]:
-            roots[0, i] = _smallest_root_trigonometric(cov[6, i], cov[7, i], cov[8, i])
-    for i in range(bw):  # every pixel, so that this loop, too, has no early exit
-        lam1 = roots[0, i] if cov[8, i] > 0.0 else 0.0
-        nx, ny, nz, kappa, good = _eigenvector(
-            cov[0, i], cov[1, i], cov[2, i], cov[3, i], cov[4, i], cov[5, i], cov[6, i], cov[7, i], lam1
+        for i in range(_CHUNK):
+            step = _halley_step(s32[_LAMBDA_32 * _CHUNK + i], s32[_C2_32 * _CHUNK + i], s32[_DET_32 * _CHUNK + i])
+            s32[_LAMBDA_32 * _CHUNK + i] -= step
+            s32[_STEP_32 * _CHUNK + i] = step
+    pending = 0
+    for i in range(_CHUNK):
+        c2, det = s[_C2 * _CHUNK + i], s[_DET * _CHUNK + i]
+        positive = det > 0.0
+        lam = _newton_polish(np.float64(s32[_LAMBDA_32 * _CHUNK + i]), c2, det)
+        s[_LAMBDA * _CHUNK + i] = lam if positive else 0.0
+        late = positive & (-s32[_STEP_32 * _CHUNK + i] > _ROOT_TOLERANCE) & (s[_USABLE * _CHUNK + i] > 0.0)
+        s[_LATE * _CHUNK + i] = 1.0 if late else 0.0
+        pending += late
+    for i in range(_CHUNK if pending else 0):
+        if s[_LATE * _CHUNK + i] > 0.0:
+            s[_LAMBDA * _CHUNK + i] = _trigonometric_root(s[_C2 * _CHUNK + i], s[_DET * _CHUNK + i])
+    for i in range(_CHUNK):
+        nx, ny, nz, kappa, cos, ok = _oriented_normal(
+            s[_A00 * _CHUNK + i], s[_A01 * _CHUNK + i], s[_A02 * _CHUNK + i], s[_A11 * _CHUNK + i],
+            s[_A12 * _CHUNK + i], s[_A22 * _CHUNK + i], s[_C2 * _CHUNK + i], s[_LAMBDA * _CHUNK + i],
+            s[_USABLE * _CHUNK + i] > 0.0, s[_PX * _CHUNK + i], s[_PY * _CHUNK + i], s[_PZ * _CHUNK + i],
         )
-        cov[0, i], cov[1, i], cov[2, i], cov[3, i] = nx, ny, nz, kappa
-        cov[4, i] = 1.0 if good else 0.0
-    for i in range(bw):
-        u = u0 + i
-        if valid[v, u] and acc[i, 0] >= min_points and cov[4, i] > 0.0:
-            _orient_and_store(normals, curvature, ok, v, u, cov[0, i], cov[1, i], cov[2, i], cov[3, i],
-                              points[v, u, 0], points[v, u, 1], points[v, u, 2])
+        s[_NX * _CHUNK + i], s[_NY * _CHUNK + i], s[_NZ * _CHUNK + i] = nx, ny, nz
+        s[_KAPPA * _CHUNK + i], s[_COS * _CHUNK + i] = kappa, cos
+        s[_OK * _CHUNK + i] = 1.0 if ok else 0.0
 
 
-def _radius_pca(points, valid, radius, fmax, min_points):
-    return _radius_pca_kernel(points.astype(np.float64), valid, radius, fmax, min_points)
+@numba.njit(**_JIT)
+def _store_chunk(s, v, u0, m, normals, curvature, valid, cosine):
+    block = normals[v, u0 : u0 + m]
+    for i in range(m):
+        block[i, 0] = s[_NX * _CHUNK + i]
+        block[i, 1] = s[_NY * _CHUNK + i]
+        block[i, 2] = s[_NZ * _CHUNK + i]
+    row = curvature[v, u0 : u0 + m]
+    for i in range(m):
+        row[i] = s[_KAPPA * _CHUNK + i]
+    row = cosine[v, u0 : u0 + m]
+    for i in range(m):
+        row[i] = s[_COS * _CHUNK + i]
+    flags = valid[v, u0 : u0 + m]
+    for i in range(m):
+        flags[i] = s[_OK * _CHUNK + i] > 0.0
 
 
-@numba.njit(cache=True, parallel=True)
-def _radius_pca_kernel(points, valid, radius, fmax, min_points):
-    """PCA over the valid points within ``radius`` of each point.
+@numba.njit(**_JIT)
+def _window_band(depth, xn, yn, half, min_points, ref, v0, v1, points, normals, curvature, valid, cosine):
+    """Window-mode geometry of rows [v0, v1): the column sums over the k rows around the
+    current row change by one entering and one leaving row."""
+    height, width = depth.shape
+    k = 2 * half + 1
+    columns = np.zeros((10, width + 2 * half))
+    scratch = np.empty(_SCRATCH_ROWS * _CHUNK)
+    scratch32 = np.empty(_SCRATCH32_ROWS * _CHUNK, dtype=np.float32)
+    first = max(v0 - half, 0)
+    for r in range(v0 - half, v1 + half):
+        entering = r if 0 <= r < height else -1
+        leaving = r - k if r - k >= first else -1
+        _update_columns(depth, xn, yn, ref, entering, leaving, half, columns)
+        v = r - half
+        if v >= v0:
+            _store_points(depth, xn, yn, v, points)
+            for u0 in range(0, width, _CHUNK):
+                m = min(_CHUNK, width - u0)
+                _load_window_sums(columns, half, u0, m, scratch)
+                _load_points(depth, xn, yn, v, u0, m, scratch)
+                _solve_chunk(scratch, scratch32, min_points)
+                _store_chunk(scratch, v, u0, m, normals, curvature, valid, cosine)
+
+
+@numba.njit(**_JIT, parallel=True)
+def _window_bands(depth, xn, yn, half, min_points, ref, bands, points, normals, curvature, valid, cosine):
+    for b in numba.prange(bands.shape[0]):
+        _window_band(depth, xn, yn, half, min_points, ref, bands[b, 0], bands[b, 1],
+                     points, normals, curvature, valid, cosine)
+
+
+# ----------------------------------------------------------------------------- radius mode
+#: Coordinate given to pixels without depth in radius mode: no point is within ρ of it.
+_FAR = 1e30
+
+
+@numba.njit(**_JIT)
+def _store_pixel(v, u, nx, ny, nz, kappa, cos, ok, normals, curvature, valid, cosine):
+    normals[v, u, 0], normals[v, u, 1], normals[v, u, 2] = nx, ny, nz
+    curvature[v, u], cosine[v, u], valid[v, u] = kappa, cos, ok
+
+
+@numba.njit(**_JIT)
+def _radius_planes(depth, xn, yn):
+    """(3, H, W) float64 x, y, z of every pixel's point; far away where there is no depth."""
+    height, width = depth.shape
+    planes = np.empty((3, height, width))
+    for r in range(height):
+        ray_y = yn[r]
+        for u in range(width):
+            z = depth[r, u]
+            planes[0, r, u] = xn[u] * z if z > 0 else _FAR
+            planes[1, r, u] = ray_y * z if z > 0 else _FAR
+            planes[2, r, u] = z if z > 0 else _FAR
+    return planes
+
+
+@numba.njit(**_JIT)
+def _radius_band(planes, depth, xn, yn, radius, fx, fy, min_points, v0, v1,
+                 points, normals, curvature, valid, cosine):
+    """Radius-mode geometry of rows [v0, v1).
 
     A point q with ‖q − p‖ ≤ ρ projects at most f·ρ·‖p‖ / (p_z·(p_z − ρ)) pixels from p
-    along either image axis, so that half-width (capped at the image) holds every
-    neighbour. Moments are accumulated relative to p for numerical accuracy.
+    along an image axis of focal length f, so that half-width (capped at the image) holds
+    every neighbour. The inner loop adds the moments of every candidate of that window,
+    masked by ‖q − p‖ ≤ ρ, without branches (``planes`` puts pixels without depth far
+    away). Moments are accumulated relative to p for accuracy.
     """
-    height, width = valid.shape
-    normals = np.zeros((height, width, 3), dtype=np.float32)
-    curvature = np.zeros((height, width), dtype=np.float32)
-    ok = np.zeros((height, width), dtype=np.bool_)
+    height, width = depth.shape
+    cap = max(height, width)
+    xs, ys, zs = planes[0], planes[1], planes[2]
     r2 = radius * radius
-    for v in numba.prange(height):
+    for v in range(v0, v1):
+        _store_points(depth, xn, yn, v, points)
         for u in range(width):
-            if not valid[v, u]:
+            px, py, pz = xs[v, u], ys[v, u], zs[v, u]
+            if not (depth[v, u] > 0):
+                _store_pixel(v, u, 0.0, 0.0, 0.0, 0.0, 0.0, False, normals, curvature, valid, cosine)
                 continue
-            px, py, pz = points[v, u, 0], points[v, u, 1], points[v, u, 2]
             if pz > radius:
-                norm = math.sqrt(px * px + py * py + pz * pz)
-                reach = fmax * radius * norm / (pz * (pz - radius))
-                half = int(min(math.ceil(reach), max(height, width)))
+                spread = radius * math.sqrt(px * px + py * py + pz * pz) / (pz * (pz - radius))
+                half_u = int(min(math.ceil(fx * spread), cap))
+                half_v = int(min(math.ceil(fy * spread), cap))
             else:
-                half = max(height, width)
-            n = 0.0
-            m1x = m1y = m1z = 0.0
+                half_u = half_v = cap
+            n = m1x = m1y = m1z = 0.0
             sxx = sxy = sxz = syy = syz = szz = 0.0
-            for vv in range(max(v - half, 0), min(v + half + 1, height)):
-                for uu in range(max(u - half, 0), min(u + half + 1, width)):
-                    if not valid[vv, uu]:
-                        continue
-                    dx = points[vv, uu, 0] - px
-                    dy = points[vv, uu, 1] - py
-                    dz = points[vv, uu, 2] - pz
-                    if dx * dx + dy * dy + dz * dz > r2:
-                        continue
-                    n += 1.0
+            u_lo, u_hi = max(u - half_u, 0), min(u + half_u + 1, width)
+            for vv in range(max(v - half_v, 0), min(v + half_v + 1, height)):
+                for uu in range(u_lo, u_hi):
+                    dx = xs[vv, uu] - px
+                    dy = ys[vv, uu] - py
+                    dz = zs[vv, uu] - pz
+                    inside = dx * dx + dy * dy + dz * dz <= r2
+                    dx = dx if inside else 0.0
+                    dy = dy if inside else 0.0
+                    dz = dz if inside else 0.0
+                    n += 1.0 if inside else 0.0
                     m1x += dx
                     m1y += dy
                     m1z += dz
@@ -441,9 +618,31 @@ def _radius_pca_kernel(points, valid, radius, fmax, min_points):
                     syy += dy * dy
                     syz += dy * dz
                     szz += dz * dz
-            nx, ny, nz, kappa, good = _pca_from_moments(
-                n, m1x, m1y, m1z, sxx, sxy, sxz, syy, syz, szz, min_points
+            nx, ny, nz, kappa, cos, ok = _normal_from_moments(
+                n, m1x, m1y, m1z, sxx, sxy, sxz, syy, syz, szz, px, py, pz, min_points
             )
-            if good:
-                _orient_and_store(normals, curvature, ok, v, u, nx, ny, nz, kappa, px, py, pz)
-    return normals, curvature, ok
+            _store_pixel(v, u, nx, ny, nz, kappa, cos, ok, normals, curvature, valid, cosine)
+
+
+@numba.njit(**_JIT, parallel=True)
+def _radius_bands(planes, depth, xn, yn, radius, fx, fy, min_points, bands,
+                  points, normals, curvature, valid, cosine):
+    for b in numba.prange(bands.shape[0]):
+        _radius_band(planes, depth, xn, yn, radius, fx, fy, min_points, bands[b, 0], bands[b, 1],
+                     points, normals, curvature, valid, cosine)
+
+
+# ----------------------------------------------------------------------------- view cosine
+@numba.njit(**_JIT)
+def _view_cosine_power(normals, points, valid, power):
+    """|nᵀp|/‖p‖ to ``power`` for normals that come without their cosines."""
+    height, width = valid.shape
+    out = np.zeros((height, width), dtype=np.float32)
+    for v in range(height):
+        for u in range(width):
+            if not valid[v, u]:
+                continue
+            px, py, pz = points[v, u, 0], points[v, u, 1], points[v, u, 2]
+            dot = abs(normals[v, u, 0] * px + normals[v, u, 1] * py + normals[v, u, 2] * pz)
+            out[v, u] = min(dot / math.sqrt(px * px + py * py + pz * pz), 1.0) ** power
+    return out
