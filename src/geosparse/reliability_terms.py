@@ -44,7 +44,6 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from .errors import ConfigError, ShapeMismatchError
 from .normals import SurfaceNormals
@@ -152,6 +151,8 @@ def discontinuity_factor(depth: np.ndarray, width: float, threshold: float = 0.0
     edges = depth_edges(depth, threshold)
     if not edges.any():
         return np.ones(np.shape(depth), dtype=np.float32)
+    from scipy import ndimage  # here, so that the reliability score alone does not load SciPy
+
     distance = ndimage.distance_transform_edt(~edges)
     return (1.0 - np.exp(-(distance**2) / (2.0 * float(width) ** 2))).astype(np.float32)
 

@@ -1,8 +1,10 @@
 """The ``geosparse`` command line: a thin layer over the library.
 
-Each sub-command lives in its own module with ``add_parser(subparsers)``; errors from the
-library (:class:`~geosparse.errors.GeosparseError`) become one ``error:`` line on stderr and
-exit code 2, and warnings one ``warning:`` line each.
+Each sub-command lives in its own module with ``add_parser(subparsers, summary)``; only the
+module of the command being run is imported (with what it needs: plotting, completion
+backends, ...), the others are listed by name and summary. Errors from the library
+(:class:`~geosparse.errors.GeosparseError`) become one ``error:`` line on stderr and exit code
+2, and warnings one ``warning:`` line each.
 """
 
 from __future__ import annotations
@@ -14,8 +16,14 @@ import warnings
 
 from ..errors import GeosparseError
 
-#: Modules of ``geosparse.cli`` that provide a sub-command, in help order.
-COMMAND_MODULES = ["sample", "reliability", "evaluate", "complete", "demo"]
+#: The sub-commands in help order (each one a module of ``geosparse.cli``) and their summaries.
+COMMANDS = {
+    "sample": "draw K sparse depth pixels from a depth map",
+    "reliability": "write the reliability map cos^beta theta as a picture",
+    "evaluate": "run the depth-completion experiment over a dataset",
+    "complete": "complete sparse depth to dense depth guided by the RGB image",
+    "demo": "the sampling experiment on synthetic scenes (gt and sensor)",
+}
 
 EXIT_USAGE = 2
 
@@ -25,15 +33,28 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"error: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser of ``argv`` (default ``sys.argv[1:]``): the sub-command it names in full, the
+    others by summary only (all that ``geosparse --help`` shows)."""
     parser = _Parser(prog="geosparse", description=__doc__.splitlines()[0])
     from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"geosparse {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name in COMMAND_MODULES:
-        importlib.import_module(f"{__name__}.{name}").add_parser(subparsers)
+    chosen = _command_of(sys.argv[1:] if argv is None else argv)
+    for name, summary in COMMANDS.items():
+        if name == chosen:
+            importlib.import_module(f"{__name__}.{name}").add_parser(subparsers, summary)
+        else:
+            subparsers.add_parser(name, help=summary)
     return parser
+
+
+def _command_of(argv) -> str | None:
+    """The sub-command ``argv`` names: its first word that is not an option (the top-level
+    options take no values); None if there is none."""
+    words = [a for a in argv if not a.startswith("-")]
+    return words[0] if words else None
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -41,8 +62,8 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     warnings.showwarning = _show_warning
     try:
         return int(args.func(args) or 0)

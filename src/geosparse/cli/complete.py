@@ -11,9 +11,8 @@ from ..viz import new_figure, save_figure, show_depth, show_samples
 from .common import check_output_suffix
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("complete", help="complete sparse depth to dense depth guided by the RGB image",
-                              description=__doc__)
+def add_parser(subparsers, summary: str) -> None:
+    p = subparsers.add_parser("complete", help=summary, description=__doc__)
     p.add_argument("--rgb", required=True, help="colour image (PNG/JPEG)")
     p.add_argument("--sparse", required=True,
                    help="sparse depth of the same size, 0 = none: .npy (metres) or 16-bit .png "

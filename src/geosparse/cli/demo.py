@@ -17,10 +17,8 @@ from .evaluate import _numbers, split_specs
 EXIT_UNITS_FAILED = 1
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "demo", help="the sampling experiment on synthetic scenes (gt and sensor)", description=__doc__
-    )
+def add_parser(subparsers, summary: str) -> None:
+    p = subparsers.add_parser("demo", help=summary, description=__doc__)
     p.add_argument("--out", default="demo-output", help="output folder (default demo-output; resumed)")
     p.add_argument("--frames", type=int, default=24, help="number of synthetic scenes (default 24)")
     p.add_argument("--seed", type=int, default=0, help="scene seed: which rooms (default 0)")

@@ -17,10 +17,8 @@ from ..options import parse_value
 EXIT_UNITS_FAILED = 1
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "evaluate", help="run the depth-completion experiment over a dataset", description=__doc__
-    )
+def add_parser(subparsers, summary: str) -> None:
+    p = subparsers.add_parser("evaluate", help=summary, description=__doc__)
     p.add_argument("--dataset", required=True, help="dataset reader: nyu, marigold-folder, rgbd-folder, ...")
     p.add_argument("--path", help="the dataset's file or folder")
     p.add_argument("--split", help="dataset split (nyu: test (default), train, all)")

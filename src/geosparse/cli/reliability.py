@@ -12,9 +12,8 @@ from ..viz import save_reliability_png
 from .common import add_depth_arguments, add_normal_arguments, check_output_suffix, load_frame, normal_options
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("reliability", help="write the reliability map cos^beta theta as a picture",
-                              description=__doc__)
+def add_parser(subparsers, summary: str) -> None:
+    p = subparsers.add_parser("reliability", help=summary, description=__doc__)
     add_depth_arguments(p, rgb=False)
     add_normal_arguments(p)
     p.add_argument("--terms", default="",

@@ -24,7 +24,6 @@ import argparse
 
 from ..io import load_labels, save_depth
 from ..sampling import RECOMMENDED_SAMPLER, available_samplers, sample
-from ..viz import save_preview_png, save_reliability_png
 from .common import (
     add_depth_arguments,
     add_normal_arguments,
@@ -35,9 +34,9 @@ from .common import (
 )
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("sample", help="draw K sparse depth pixels from a depth map",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_parser(subparsers, summary: str) -> None:
+    p = subparsers.add_parser("sample", help=summary, description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     add_depth_arguments(p)
     p.add_argument("-k", "--k", type=int, required=True, help="number of pixels to draw")
     p.add_argument("--sampler", default=RECOMMENDED_SAMPLER,
@@ -68,6 +67,8 @@ def run(args) -> int:
         labels=labels, allow_fewer=args.allow_fewer, **normal_options(args),
     )
     save_depth(args.out, result.depth, scale=args.depth_scale or 1000.0)
+    if args.reliability_out or args.preview:
+        from ..viz import save_preview_png, save_reliability_png  # matplotlib, only for pictures
     if args.reliability_out:
         if result.weights is None:
             print(f"note: sampler {result.sampler!r} uses no weights; no reliability image written")
