@@ -205,15 +205,14 @@ _ROOT_STEPS = 5
 _ROOT_TOLERANCE = 1e-6
 
 
-# float32 constants: they keep float32 arithmetic in float32 and widen in float64 arithmetic
+# float32 constants, so that the Halley steps stay in float32 arithmetic
 _ZERO, _ONE, _TWO, _THREE, _SIX, _TINY = (np.float32(c) for c in (0.0, 1.0, 2.0, 3.0, 6.0, 1e-30))
 
 
 @numba.njit(**_INLINE)
 def _halley_step(lam, c2, det):
-    """One Halley step toward the smallest root of f(λ) = λ³ − λ² + c2·λ − det (the
-    characteristic polynomial of a trace-1 covariance), in the precision of the arguments;
-    0 where it cannot be taken.
+    """One float32 Halley step toward the smallest root of f(λ) = λ³ − λ² + c2·λ − det (the
+    characteristic polynomial of a trace-1 covariance); 0 where it cannot be taken.
 
     All roots of f are real and ≥ 0, so the iteration started at 0 climbs to λ1 from
     below, in 3–5 steps on surface patches: much cheaper than acos and cos.
@@ -231,21 +230,6 @@ def _newton_polish(lam, c2, det):
     f = ((lam - 1.0) * lam + c2) * lam - det
     df = (3.0 * lam - 2.0) * lam + c2
     return lam - f / df if df > 1e-30 else lam
-
-
-@numba.njit(**_INLINE)
-def _smallest_root(c2, det):
-    """λ1 of a trace-1 covariance from its invariants: Halley steps from 0, the
-    trigonometric formula if they have not converged."""
-    if not (det > 0.0):
-        return 0.0
-    lam = 0.0
-    for _ in range(_ROOT_STEPS):
-        step = _halley_step(lam, c2, det)
-        lam -= step
-        if -step <= _ROOT_TOLERANCE:
-            return lam
-    return _trigonometric_root(c2, det)
 
 
 @numba.njit(**_JIT)
@@ -298,17 +282,6 @@ def _oriented_normal(a00, a01, a02, a11, a12, a22, c2, lam1, usable, px, py, pz)
     norm = math.sqrt(np.float32(px * px + py * py + pz * pz))
     cos = min(np.float32(abs(dot)) / (norm if ok else np.float32(1.0)), np.float32(1.0))
     return vx * flip, vy * flip, vz * flip, (lam1 if ok else 0.0), (cos if ok else np.float32(0.0)), ok
-
-
-@numba.njit(**_JIT)
-def _normal_from_moments(n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz, px, py, pz, min_points):
-    """(nx, ny, nz, κ, cos θ, ok) of one neighbourhood; the scalar path (radius mode)."""
-    a00, a01, a02, a11, a12, a22, c2, det, spread = _normalised_covariance(
-        n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz
-    )
-    lam1 = _smallest_root(c2, det)
-    usable = spread & (n >= min_points) & (pz > 0.0)
-    return _oriented_normal(a00, a01, a02, a11, a12, a22, c2, lam1, usable, px, py, pz)
 
 
 # ----------------------------------------------------------------------------- window mode
@@ -548,80 +521,137 @@ _FAR = 1e30
 
 
 @numba.njit(**_JIT)
-def _store_pixel(v, u, nx, ny, nz, kappa, cos, ok, normals, curvature, valid, cosine):
-    normals[v, u, 0], normals[v, u, 1], normals[v, u, 2] = nx, ny, nz
-    curvature[v, u], cosine[v, u], valid[v, u] = kappa, cos, ok
-
-
-@numba.njit(**_JIT)
 def _radius_planes(depth, xn, yn):
-    """(3, H, W) float64 x, y, z of every pixel's point; far away where there is no depth."""
+    """(3, H + 1, W) float64 x, y, z of every pixel's point; far away where there is no
+    depth, and in the extra last row (padding)."""
     height, width = depth.shape
-    planes = np.empty((3, height, width))
+    planes = np.full((3, height + 1, width), _FAR)
     for r in range(height):
         ray_y = yn[r]
         for u in range(width):
             z = depth[r, u]
-            planes[0, r, u] = xn[u] * z if z > 0 else _FAR
-            planes[1, r, u] = ray_y * z if z > 0 else _FAR
-            planes[2, r, u] = z if z > 0 else _FAR
+            if z > 0:
+                planes[0, r, u] = xn[u] * z
+                planes[1, r, u] = ray_y * z
+                planes[2, r, u] = z
     return planes
 
 
+#: Rows of candidates summed by one loop in radius mode: the vectorised loop over a row's
+#: candidates is short, and folding its vector sums into scalars once per row cost as much
+#: as the candidates themselves.
+_ROWS_AT_ONCE = 4
+#: The candidates of a row are visited in multiples of this many, so that the vectorised
+#: loop over them needs no scalar remainder (the extra ones lie beyond the reach: outside ρ).
+_SPAN_MULTIPLE = 4
+
+
+@numba.njit(**_INLINE)
+def _masked_moments(x, y, z, px, py, pz, r2):
+    """The ten moments of d = q − p if ‖d‖² ≤ r2, else zeros (no branch)."""
+    dx, dy, dz = x - px, y - py, z - pz
+    inside = dx * dx + dy * dy + dz * dz <= r2
+    dx = dx if inside else 0.0
+    dy = dy if inside else 0.0
+    dz = dz if inside else 0.0
+    return (1.0 if inside else 0.0), dx, dy, dz, dx * dx, dx * dy, dx * dz, dy * dy, dy * dz, dz * dz
+
+
+@numba.njit(**dict(_JIT, fastmath={"contract", "reassoc"}))  # reassoc: vectorised sums
+def _ball_moments(planes, rows, u_lo, span, px, py, pz, r2):
+    """Moments about p of the candidates within √r2 among columns u_lo … u_lo + span − 1 of
+    the _ROWS_AT_ONCE rows ``rows`` (the last row of ``planes`` is far away: padding)."""
+    xs, ys, zs = planes[0], planes[1], planes[2]
+    x0, y0, z0 = xs[rows[0], u_lo:], ys[rows[0], u_lo:], zs[rows[0], u_lo:]
+    x1, y1, z1 = xs[rows[1], u_lo:], ys[rows[1], u_lo:], zs[rows[1], u_lo:]
+    x2, y2, z2 = xs[rows[2], u_lo:], ys[rows[2], u_lo:], zs[rows[2], u_lo:]
+    x3, y3, z3 = xs[rows[3], u_lo:], ys[rows[3], u_lo:], zs[rows[3], u_lo:]
+    n = m1x = m1y = m1z = 0.0
+    sxx = sxy = sxz = syy = syz = szz = 0.0
+    for t in range(span):
+        a = _masked_moments(x0[t], y0[t], z0[t], px, py, pz, r2)
+        b = _masked_moments(x1[t], y1[t], z1[t], px, py, pz, r2)
+        c = _masked_moments(x2[t], y2[t], z2[t], px, py, pz, r2)
+        d = _masked_moments(x3[t], y3[t], z3[t], px, py, pz, r2)
+        n += a[0] + b[0] + c[0] + d[0]
+        m1x += a[1] + b[1] + c[1] + d[1]
+        m1y += a[2] + b[2] + c[2] + d[2]
+        m1z += a[3] + b[3] + c[3] + d[3]
+        sxx += a[4] + b[4] + c[4] + d[4]
+        sxy += a[5] + b[5] + c[5] + d[5]
+        sxz += a[6] + b[6] + c[6] + d[6]
+        syy += a[7] + b[7] + c[7] + d[7]
+        syz += a[8] + b[8] + c[8] + d[8]
+        szz += a[9] + b[9] + c[9] + d[9]
+    return n, m1x, m1y, m1z, sxx, sxy, sxz, syy, syz, szz
+
+
 @numba.njit(**_JIT)
-def _radius_band(planes, depth, xn, yn, radius, fx, fy, min_points, v0, v1,
-                 points, normals, curvature, valid, cosine):
-    """Radius-mode geometry of rows [v0, v1).
+def _radius_sums(planes, radius, fx, fy, v, u0, m, s):
+    """Moments about p of the points within ``radius`` of each point p of pixels
+    u0 … u0 + m − 1 of row v, into the scratch ``s`` (empty lanes beyond m and without depth).
 
     A point q with ‖q − p‖ ≤ ρ projects at most f·ρ·‖p‖ / (p_z·(p_z − ρ)) pixels from p
     along an image axis of focal length f, so that half-width (capped at the image) holds
-    every neighbour. The inner loop adds the moments of every candidate of that window,
-    masked by ‖q − p‖ ≤ ρ, without branches (``planes`` puts pixels without depth far
-    away). Moments are accumulated relative to p for accuracy.
+    every neighbour. The candidates of that window are summed, masked by ‖q − p‖ ≤ ρ,
+    without branches (``planes`` puts pixels without depth far away), _ROWS_AT_ONCE rows
+    per loop.
     """
-    height, width = depth.shape
+    xs, zs = planes[0], planes[2]
+    height, width = xs.shape[0] - 1, xs.shape[1]
     cap = max(height, width)
-    xs, ys, zs = planes[0], planes[1], planes[2]
     r2 = radius * radius
-    for v in range(v0, v1):
-        _store_points(depth, xn, yn, v, points)
-        for u in range(width):
-            px, py, pz = xs[v, u], ys[v, u], zs[v, u]
-            if not (depth[v, u] > 0):
-                _store_pixel(v, u, 0.0, 0.0, 0.0, 0.0, 0.0, False, normals, curvature, valid, cosine)
-                continue
+    rows = np.empty(_ROWS_AT_ONCE, dtype=np.int64)
+    for i in range(_CHUNK):
+        n = m1x = m1y = m1z = 0.0
+        sxx = sxy = sxz = syy = syz = szz = 0.0
+        u = u0 + i
+        if i < m and zs[v, u] < _FAR:
+            px, py, pz = xs[v, u], planes[1, v, u], zs[v, u]
             if pz > radius:
                 spread = radius * math.sqrt(px * px + py * py + pz * pz) / (pz * (pz - radius))
                 half_u = int(min(math.ceil(fx * spread), cap))
                 half_v = int(min(math.ceil(fy * spread), cap))
             else:
                 half_u = half_v = cap
-            n = m1x = m1y = m1z = 0.0
-            sxx = sxy = sxz = syy = syz = szz = 0.0
             u_lo, u_hi = max(u - half_u, 0), min(u + half_u + 1, width)
-            for vv in range(max(v - half_v, 0), min(v + half_v + 1, height)):
-                for uu in range(u_lo, u_hi):
-                    dx = xs[vv, uu] - px
-                    dy = ys[vv, uu] - py
-                    dz = zs[vv, uu] - pz
-                    inside = dx * dx + dy * dy + dz * dz <= r2
-                    dx = dx if inside else 0.0
-                    dy = dy if inside else 0.0
-                    dz = dz if inside else 0.0
-                    n += 1.0 if inside else 0.0
-                    m1x += dx
-                    m1y += dy
-                    m1z += dz
-                    sxx += dx * dx
-                    sxy += dx * dy
-                    sxz += dx * dz
-                    syy += dy * dy
-                    syz += dy * dz
-                    szz += dz * dz
-            nx, ny, nz, kappa, cos, ok = _normal_from_moments(
-                n, m1x, m1y, m1z, sxx, sxy, sxz, syy, syz, szz, px, py, pz, min_points
-            )
-            _store_pixel(v, u, nx, ny, nz, kappa, cos, ok, normals, curvature, valid, cosine)
+            span = min(u_hi - u_lo + (u_lo - u_hi) % _SPAN_MULTIPLE, width)
+            u_lo = min(u_lo, width - span)
+            v_lo, v_hi = max(v - half_v, 0), min(v + half_v + 1, height)
+            for first in range(v_lo, v_hi, _ROWS_AT_ONCE):
+                for j in range(_ROWS_AT_ONCE):
+                    rows[j] = first + j if first + j < v_hi else height  # the far padding row
+                part = _ball_moments(planes, rows, u_lo, span, px, py, pz, r2)
+                n += part[0]
+                m1x += part[1]
+                m1y += part[2]
+                m1z += part[3]
+                sxx += part[4]
+                sxy += part[5]
+                sxz += part[6]
+                syy += part[7]
+                syz += part[8]
+                szz += part[9]
+        s[_N * _CHUNK + i], s[_SX * _CHUNK + i], s[_SY * _CHUNK + i], s[_SZ * _CHUNK + i] = n, m1x, m1y, m1z
+        s[_SXX * _CHUNK + i], s[_SXY * _CHUNK + i], s[_SXZ * _CHUNK + i] = sxx, sxy, sxz
+        s[_SYY * _CHUNK + i], s[_SYZ * _CHUNK + i], s[_SZZ * _CHUNK + i] = syy, syz, szz
+
+
+@numba.njit(**_JIT)
+def _radius_band(planes, depth, xn, yn, radius, fx, fy, min_points, v0, v1,
+                 points, normals, curvature, valid, cosine):
+    """Radius-mode geometry of rows [v0, v1), a chunk of pixels at a time."""
+    width = depth.shape[1]
+    scratch = np.empty(_SCRATCH_ROWS * _CHUNK)
+    scratch32 = np.empty(_SCRATCH32_ROWS * _CHUNK, dtype=np.float32)
+    for v in range(v0, v1):
+        _store_points(depth, xn, yn, v, points)
+        for u0 in range(0, width, _CHUNK):
+            m = min(_CHUNK, width - u0)
+            _radius_sums(planes, radius, fx, fy, v, u0, m, scratch)
+            _load_points(depth, xn, yn, v, u0, m, scratch)
+            _solve_chunk(scratch, scratch32, min_points)
+            _store_chunk(scratch, v, u0, m, normals, curvature, valid, cosine)
 
 
 @numba.njit(**_JIT, parallel=True)
