@@ -30,6 +30,8 @@ def as_depth(depth, *, allow_nonfinite: bool = False, name: str = "depth") -> np
     if arr.shape[0] < 1 or arr.shape[1] < 1:
         raise InvalidDepthError(f"{name} is empty (shape {arr.shape})")
     arr = np.ascontiguousarray(arr, dtype=np.float32)
+    if arr.min() >= 0 and arr.max() < np.inf:  # the usual case in two fast reductions (NaN fails both)
+        return arr
     finite = np.isfinite(arr)
     if not finite.all():
         if not allow_nonfinite:
