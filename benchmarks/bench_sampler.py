@@ -62,7 +62,7 @@ def timings_ms(fn, repeats: int) -> tuple[float, float]:
 def load_frames():
     import geosparse as gs
     from geosparse.io import load_depth
-    from geosparse.synthetic import generate_scene
+    from geosparse.scenes import generate_scene
 
     frames = []
     if TUM.is_file():
@@ -80,7 +80,7 @@ def measure_frame(name: str, depth, intr, repeats: int) -> dict:
 
     import geosparse as gs
     from geosparse.reliability import angle_score
-    from geosparse.sampling import weighted_without_replacement
+    from geosparse.samplers.draws import weighted_without_replacement
     from geosparse.validation import as_depth
 
     rng = np.random.default_rng(0)
@@ -143,7 +143,7 @@ def run_timed(argv, env) -> tuple[float, float]:
 def command_timings(repeats: int) -> None:
     import numpy as np
 
-    from geosparse.synthetic import generate_scene
+    from geosparse.scenes import generate_scene
 
     with tempfile.TemporaryDirectory() as tmp:
         if TUM.is_file():

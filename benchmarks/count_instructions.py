@@ -36,8 +36,8 @@ def stage_functions():
     import geosparse as gs
     from geosparse.io import load_depth
     from geosparse.reliability import angle_score
-    from geosparse.sampling import weighted_without_replacement
-    from geosparse.synthetic import generate_scene
+    from geosparse.samplers.draws import weighted_without_replacement
+    from geosparse.scenes import generate_scene
     from geosparse.validation import as_depth
 
     if TUM.is_file():

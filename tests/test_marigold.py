@@ -184,31 +184,204 @@ def test_predicted_noise_matches_the_v_prediction_formula(pipe):
                                alpha_bar.sqrt() * v + (1 - alpha_bar).sqrt() * x_t, rtol=1e-4, atol=1e-5)
 
 
-def test_ensemble_is_the_per_pixel_median_of_its_runs(pipe):
+def test_ensemble_is_the_per_pixel_lower_median_of_its_runs(pipe):
     from geosparse.completion.marigold_guidance import guided_runs
 
     rgb, depth, order = _scene()
     sparse = _sparse(depth, order, 20)
-    backend = _backend(pipe, ensemble=3)
+    backend = _backend(pipe, ensemble=4)
     runs = guided_runs(pipe, rgb, sparse, backend.settings, seed=7,
                        device=backend.device, dtype=backend.dtype)
-    assert len(runs) == 3
-    assert min(np.abs(runs[i] - runs[j]).max() for i, j in ((0, 1), (0, 2), (1, 2))) > 1e-3
-    np.testing.assert_array_equal(backend.complete(rgb, sparse), np.median(np.stack(runs), axis=0))
+    assert len(runs) == 4
+    assert min(np.abs(runs[i] - runs[j]).max() for i in range(4) for j in range(i)) > 1e-3
+    # Of 4 values the second smallest (torch.median's choice), not the mean of the middle pair.
+    np.testing.assert_array_equal(backend.complete(rgb, sparse), np.sort(np.stack(runs), axis=0)[1])
 
 
-def test_ensemble_median_of_an_even_count_averages_the_middle_pair():
-    pytest.importorskip("torch")
+def _reference_guided_trajectory(pipe, rgb, sparse, *, seed, steps, lr_latent, lr_affine):
+    """Marigold-DC's guided DDIM steps written out from METHOD §4, in float64; (latent, s, t) after each.
+
+    Deliberately slow and independent of the backend: it uses the pipeline's networks (cast to
+    float64) and nothing else from diffusers or geosparse — its own noise schedule, x̂0 and ε̂
+    for v-prediction, decoding, affine map, loss, gradient rescale, Adam and DDIM update. The
+    input must be a multiple of 8 in size (no padding) and processed at its own resolution.
+    """
+    import copy
+
+    import torch
+
+    net = copy.deepcopy(pipe).to(dtype=torch.float64)
+    config = pipe.scheduler.config
+    assert (config.beta_schedule, config.prediction_type) == ("scaled_linear", "v_prediction")
+    n_train = config.num_train_timesteps
+    betas = torch.linspace(config.beta_start**0.5, config.beta_end**0.5, n_train, dtype=torch.float64) ** 2
+    alpha_bar = torch.cumprod(1 - betas, dim=0)
+    timesteps = [round(n_train - i * n_train / steps) - 1 for i in range(steps)]  # "trailing" spacing
+    vae_scale = net.vae.config.scaling_factor
+    image = torch.from_numpy(rgb).double().permute(2, 0, 1)[None] / 255 * 2 - 1
+    with torch.no_grad():
+        image_latent = net.vae.encode(image).latent_dist.mean * vae_scale
+    text = pipe.empty_text_embedding.double()
+    target = torch.from_numpy(sparse).double()
+    mask = target > 0
+    c_min, c_max = target[mask].min(), target[mask].max()
+    # CPU noise from the seed, drawn in float32 as the networks' dtype is float32.
+    latent = torch.randn(image_latent.shape, generator=torch.Generator().manual_seed(seed)).double()
+    params = [latent, torch.ones(1, dtype=torch.float64), torch.ones(1, dtype=torch.float64)]
+    rates = [lr_latent, lr_affine, lr_affine]
+    first_moment = [torch.zeros_like(p) for p in params]
+    second_moment = [torch.zeros_like(p) for p in params]
+    trajectory = []
+    for k, t in enumerate(timesteps, start=1):
+        a, a_prev = alpha_bar[t], alpha_bar[max(t - n_train // steps, 0)]
+        x, s, shift = (p.detach().requires_grad_(True) for p in params)
+        v = net.unet(torch.cat([image_latent, x], dim=1), t, encoder_hidden_states=text).sample
+        x0 = a.sqrt() * x - (1 - a).sqrt() * v  # Tweedie estimate for v-prediction
+        noise = a.sqrt() * v + (1 - a).sqrt() * x
+        d = (net.vae.decode(x0 / vae_scale).sample.mean(dim=1).clamp(-1, 1) + 1) / 2
+        metric = s**2 * (c_max - c_min) * d[0] + shift**2 * c_min
+        residual = metric[mask] - target[mask]
+        loss = residual.abs().mean() + (residual**2).mean()
+        grads = list(torch.autograd.grad(loss, [x, s, shift]))
+        grads[0] = grads[0] * noise.norm() / grads[0].norm()
+        for i, grad in enumerate(grads):  # Adam, betas (0.9, 0.999), eps 1e-8
+            first_moment[i] = 0.9 * first_moment[i] + 0.1 * grad
+            second_moment[i] = 0.999 * second_moment[i] + 0.001 * grad**2
+            m_hat, v_hat = first_moment[i] / (1 - 0.9**k), second_moment[i] / (1 - 0.999**k)
+            params[i] = params[i].detach() - rates[i] * m_hat / (v_hat.sqrt() + 1e-8)
+        x, v = params[0], v.detach()  # DDIM (η = 0) from the updated latent with this step's v
+        x0 = a.sqrt() * x - (1 - a).sqrt() * v
+        noise = a.sqrt() * v + (1 - a).sqrt() * x
+        params[0] = a_prev.sqrt() * x0 + (1 - a_prev).sqrt() * noise
+        trajectory.append([p.detach().clone() for p in params])
+    return trajectory
+
+
+def test_guided_steps_match_an_independent_reference_of_the_published_equations(pipe):
+    """Latent, scale and shift after each of 5 guided steps: float32 backend vs float64 reference.
+
+    Removing the gradient rescale, detaching the U-Net output from the graph, an L1-only loss or
+    a 10x latent learning rate each make it fail (the latent is off by 7e-3 to 0.45).
+    """
+    torch = pytest.importorskip("torch")
+    from geosparse.completion import marigold_guidance as guidance
+
+    h, w = 32, 48
+    rng = np.random.default_rng(5)
+    rgb = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    yy, xx = np.mgrid[:h, :w]
+    depth = (1.0 + 2.0 * xx / w + 0.5 * yy / h).astype(np.float32)
+    sparse = _sparse(depth, rng.permutation(h * w), 20)
+    backend = _backend(pipe, steps=5, seed=7)
+    settings, cpu = backend.settings, torch.device("cpu")
+    inputs, noise = guidance.prepare_inputs(pipe, rgb, sparse, settings, device=cpu, dtype=torch.float32,
+                                            generator=guidance.noise_generator(7, cpu))
+    state = guidance.start_run(noise[:1], settings, torch.float32)
+    reference = _reference_guided_trajectory(pipe, rgb, sparse, seed=7, steps=5,
+                                             lr_latent=0.05, lr_affine=0.005)
+    pipe.scheduler.set_timesteps(5)
+    for t, (latent, scale, shift) in zip(pipe.scheduler.timesteps, reference, strict=True):
+        guidance.guided_step(pipe, inputs, state, t, settings, torch.float32)
+        # Reached: 2e-6 on a latent of magnitude 3, 7e-8 on s and t.
+        np.testing.assert_allclose(state.latent.detach().double().numpy(), latent.numpy(), rtol=0, atol=1e-5)
+        np.testing.assert_allclose(state.scale.item(), scale.item(), rtol=0, atol=1e-6)
+        np.testing.assert_allclose(state.shift.item(), shift.item(), rtol=0, atol=1e-6)
+    assert abs(state.scale.item() - 1) > 0.005 and abs(state.shift.item() - 1) > 0.005  # s, t did move
+    # The backend's completion is these steps and the decoding of their last latent.
+    np.testing.assert_array_equal(backend.complete(rgb, sparse),
+                                  guidance.final_depth(pipe, inputs, state, torch.float32))
+
+
+def test_initial_noise_comes_from_a_generator_on_the_device_seeded_with_the_seed(pipe, monkeypatch):
+    torch = pytest.importorskip("torch")
+    from geosparse.completion import marigold_guidance
+
+    seen = []
+    prepare_latents = pipe.prepare_latents
+
+    def spy(image, latents, generator, ensemble_size, batch_size):
+        seen.append((generator.device, generator.initial_seed()))
+        return prepare_latents(image, latents, generator, ensemble_size, batch_size)
+
+    monkeypatch.setattr(pipe, "prepare_latents", spy)
+    rgb, depth, order = _scene()
+    backend = _backend(pipe, seed=123)
+    backend.complete(rgb, _sparse(depth, order, 20))
+    assert seen == [(backend.device, 123)]
+
+    # On a GPU the generator is built on the GPU (Marigold-DC's choice); recorded without one.
+    class RecordingGenerator:
+        def __init__(self, device):
+            self.device, self.seeded_with = device, None
+
+        def manual_seed(self, seed):
+            self.seeded_with = seed
+            return self
+
+    monkeypatch.setattr(marigold_guidance.torch, "Generator", RecordingGenerator)
+    generator = marigold_guidance.noise_generator(2024, torch.device("cuda:1"))
+    assert (generator.device, generator.seeded_with) == (torch.device("cuda:1"), 2024)
+
+
+def _latent_dtype_of_a_run(backend, monkeypatch):
+    """The dtype of the noisy latent that ``backend``'s guided run optimises."""
+    from geosparse.completion import marigold_guidance
+
+    dtypes = []
+    start_run = marigold_guidance.start_run
+
+    def spy(noise, settings, dtype):
+        state = start_run(noise, settings, dtype)
+        dtypes.append(state.latent.dtype)
+        return state
+
+    monkeypatch.setattr(marigold_guidance, "start_run", spy)
+    rgb, depth, order = _scene()
+    dense = backend.complete(rgb, _sparse(depth, order, 20))
+    monkeypatch.setattr(marigold_guidance, "start_run", start_run)
+    assert dense.dtype == np.float32 and np.isfinite(dense).all()
+    return dtypes[0], dense
+
+
+def test_precision_follows_dtype_and_latent_dtype(pipe, monkeypatch):
+    """fp32 on the CPU by default; dtype=bf16 puts networks and latent in bfloat16 (Marigold-DC's
+    setting), latent_dtype=fp32 keeps the latent in float32; s and t stay float32."""
+    torch = pytest.importorskip("torch")
+    from geosparse.completion.marigold_toy import toy_pipeline
+
+    default = _backend(pipe)
+    assert default.dtype == torch.float32 and default.settings.latent_dtype is None
+    latent_dtype, fp32 = _latent_dtype_of_a_run(default, monkeypatch)
+    assert latent_dtype == torch.float32
+
+    bf16_pipe = toy_pipeline()  # the shared fixture must stay float32
+    official = _backend(bf16_pipe, dtype="bf16")
+    assert official.dtype == torch.bfloat16 and bf16_pipe.unet.dtype == torch.bfloat16
+    latent_dtype, bf16 = _latent_dtype_of_a_run(official, monkeypatch)
+    assert latent_dtype == torch.bfloat16
+    mixed = _backend(bf16_pipe, dtype="bf16", latent_dtype="fp32")
+    assert _latent_dtype_of_a_run(mixed, monkeypatch)[0] == torch.float32
+    # bf16 rounding on this random toy network moves the 3-step result by 0.04 m on average
+    # (0.4 m at most); a broken bf16 path (garbage latent, unscaled decode) is off by metres.
+    assert 1e-3 < np.abs(bf16 - fp32).mean() < 0.1
+
+
+@pytest.mark.parametrize("count", [1, 2, 3, 4, 5, 10])
+def test_ensemble_median_is_torch_median_the_lower_middle_value(count):
+    torch = pytest.importorskip("torch")
     from geosparse.completion.marigold_guidance import ensemble_median
 
-    rng = np.random.default_rng(2)
-    maps = [rng.uniform(0.5, 5, (4, 5)).astype(np.float32) for _ in range(4)]
+    rng = np.random.default_rng(count)
+    maps = [rng.uniform(0.5, 5, (4, 5)).astype(np.float32) for _ in range(count)]
     got = ensemble_median(maps)
+    assert got.dtype == np.float32
     for r in range(4):
         for c in range(5):
-            values = sorted(m[r, c] for m in maps)
-            assert got[r, c] == pytest.approx((values[1] + values[2]) / 2, rel=1e-6)
-    assert got.dtype == np.float32
+            assert got[r, c] == sorted(m[r, c] for m in maps)[(count - 1) // 2]
+    np.testing.assert_array_equal(got, torch.median(torch.from_numpy(np.stack(maps)), dim=0).values.numpy())
+    if count % 2 == 0:
+        middle_pair_mean = np.sort(np.stack(maps), axis=0)[count // 2 - 1 : count // 2 + 1].mean(axis=0)
+        assert (np.abs(got - middle_pair_mean) > 1e-3).all()
 
 
 def test_loads_a_local_checkpoint_directory_with_an_embedding_file(pipe, embedding_checkpoint_dir):
@@ -328,7 +501,8 @@ def test_geosparse_imports_and_lists_backends_without_torch():
 def test_options_are_checked():
     pytest.importorskip("diffusers")
     for spec in ("marigold-dc:steps=0", "marigold-dc:ensemble=2.5", "marigold-dc:dtype=int8",
-                 "marigold-dc:lr_latent=-1", "marigold-dc:colour=red"):
+                 "marigold-dc:latent_dtype=int8", "marigold-dc:dtype=none", "marigold-dc:lr_latent=-1",
+                 "marigold-dc:colour=red"):
         with pytest.raises(ConfigError):
             get_backend(spec)
 
@@ -339,13 +513,17 @@ def test_without_cuda_it_warns_and_uses_the_reduced_defaults(pipe):
         pytest.skip("CUDA is available; the CPU fallback does not apply")
     from geosparse.completion.marigold import CPUFallbackWarning
 
-    with pytest.warns(CPUFallbackWarning, match="steps=10 and processing_resolution=512"):
+    with pytest.warns(CPUFallbackWarning, match="in float32 with steps=10 and processing_resolution=512") as caught:
         reduced = _backend(pipe, steps=None, processing_resolution=None, device="auto")
     assert (reduced.settings.steps, reduced.settings.processing_resolution) == (10, 512)
-    with pytest.warns(CPUFallbackWarning):
-        explicit = _backend(pipe, steps=50, processing_resolution=768, device="auto")
-    assert (explicit.settings.steps, explicit.settings.processing_resolution) == (50, 768)
+    assert "ensemble" not in str(caught[0].message)
     assert reduced.dtype == torch.float32
+    # Set options are kept, the ensemble too (Marigold-DC's script would force 1): the warning says so.
+    with pytest.warns(CPUFallbackWarning, match="ensemble=10 is kept") as caught:
+        explicit = _backend(pipe, steps=50, processing_resolution=768, ensemble=10, device="auto")
+    assert "steps=" not in str(caught[0].message)
+    assert (explicit.settings.steps, explicit.settings.processing_resolution) == (50, 768)
+    assert explicit.settings.ensemble == 10
 
 
 def _write_inputs(tmp_path):

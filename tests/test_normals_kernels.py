@@ -153,7 +153,7 @@ def test_view_cosine_power_and_reliability(power):
     depth = random_depth(rng, 28, 36)
     got = gs.estimate_normals(depth, intr)
     # the same normals without the kept cosines take the separate kernel
-    plain = gs.SurfaceNormals(got.normals, got.curvature, got.valid, got.points)
+    plain = gs.SurfaceNormals(got.normals, got.curvature, got.valid, got.points, got.options)
     expected = reference_cosine(got.normals.astype(np.float64), got.points.astype(np.float64), got.valid)
     np.testing.assert_allclose(got.view_cosine(power), expected**power, atol=2e-6)
     np.testing.assert_allclose(plain.view_cosine(power), expected**power, atol=2e-6)

@@ -13,13 +13,14 @@ from .errors import (
     InvalidDepthError,
     ModelUnavailableError,
     NotEnoughPixelsError,
+    OutputPathError,
     ShapeMismatchError,
     UnknownNameError,
 )
 from .intrinsics import PRESETS, Intrinsics
 from .normals import SurfaceNormals, estimate_normals
 from .reliability import reliability
-from .sampling import SparseSample, available_samplers, register_sampler, sample
+from .samplers import SparseSample, available_samplers, register_sampler, sample
 
 __version__ = "0.1.0"
 
@@ -43,4 +44,5 @@ __all__ = [
     "UnknownNameError",
     "ConfigError",
     "ModelUnavailableError",
+    "OutputPathError",
 ]

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .errors import DepthFileError, IntrinsicsError, UnknownNameError
+from .errors import DepthFileError, IntrinsicsError, Remedy, UnknownNameError
 
 __all__ = ["Intrinsics", "PRESETS"]
 
@@ -134,9 +135,10 @@ class Intrinsics:
         text = str(spec).strip()
         if text.lower() in PRESETS:
             return PRESETS[text.lower()]
-        if "," in text and not Path(text).exists():
+        exists = os.path.exists(text)  # False, not an error, for a name too long for a path
+        if "," in text and not exists:
             return cls.from_string(text)
-        if Path(text).exists():
+        if exists:
             return cls.from_file(text)
         raise IntrinsicsError(
             f"intrinsics {text!r} is neither a preset ({', '.join(sorted(PRESETS))}), "
@@ -186,9 +188,12 @@ class Intrinsics:
         """Raise :class:`IntrinsicsError` if an image of ``shape`` (H, W, ...) does not fit."""
         h, w = shape[:2]
         if (self.width is not None and self.width != w) or (self.height is not None and self.height != h):
+            fix = "use Intrinsics.scaled()/cropped() or intrinsics without a size"
             raise IntrinsicsError(
-                f"intrinsics are for {self.width}x{self.height} images but the image is {w}x{h}; "
-                "use Intrinsics.scaled()/cropped() or intrinsics without a size"
+                f"intrinsics are for {self.width}x{self.height} images but the image is {w}x{h}; {fix}",
+                remedies=(
+                    Remedy(fix, "intrinsics", f"give {{flag}} of a {w}x{h} camera, or fx,fy,cx,cy without a size"),
+                ),
             )
 
     def __str__(self) -> str:

@@ -1,16 +1,13 @@
 """The experiment runner: every (frame, K, sampler, seed, backend) unit, resumable.
 
-:func:`run_evaluation` draws, for every frame and K, the sparse input of every sampler and seed,
-completes it with every backend, measures it against the GT and appends one JSON record per
-unit to ``out_dir/results.jsonl``. Re-running with the same output folder skips the finished
+:func:`evaluate_pending` draws, for every frame and K, the sparse input of every sampler and
+seed, completes it with every backend, measures it against the GT and appends one JSON record
+per unit to ``out_dir/results.jsonl``. Re-running with the same output folder skips the finished
 units; changing a setting that would mix incompatible results (dataset, its options,
-``sample_from``, ``exclude_sampled``) is refused. At the end the report is rebuilt from
-``results.jsonl`` alone, so an interrupted and resumed run reports exactly what an
-uninterrupted one does.
-
-Randomness: the generator of a unit is derived from (seed, frame id, K, sampler spec) only, so
-the samples do not depend on the order of the work, on the backends or on resumption, and every
-backend completes the same sparse input.
+``sample_from``, ``exclude_sampled``; compared as resolved settings, see
+:mod:`~geosparse.evaluation.resume`) is refused. A unit's sparse input depends on its
+parameters alone (:mod:`geosparse.evaluation.units`). The report and the figures are made
+from the records afterwards (:mod:`geosparse.evaluation.pipeline`).
 
 Per-record measures beyond the depth metrics are functions registered with
 :func:`register_measure`; each gets a :class:`UnitContext` and returns a dict of numbers.
@@ -25,31 +22,36 @@ import math
 import os
 import time
 import traceback
-import zlib
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from ..completion import get_backend
+from ..completion import check_backend_spec, get_backend
 from ..datasets import Frame, open_dataset
-from ..errors import ConfigError, UnknownNameError
-from ..normals import SurfaceNormals, estimate_normals
-from ..options import format_spec, parse_spec
-from ..sampling import SparseSample, available_samplers, sample
+from ..errors import ConfigError, WorkerLostError
+from ..executors import FrameTask
+from ..io import atomic_write
+from ..samplers import SparseSample, check_sampler_spec
+from .config import FIXED_SETTINGS, EvaluationConfig
 from .metrics import coverage, depth_metrics, evaluation_mask, sample_error
+from .records import record_problem
+from .resume import changed_settings, read_settings
+from .units import draw_unit_sample, frame_units, prepare_frame, unit_key
 
 __all__ = [
-    "EvaluationConfig",
     "UnitContext",
     "register_measure",
-    "run_evaluation",
-    "unit_rng",
-    "canonical_spec",
+    "RunRecords",
+    "open_backends",
+    "check_specs",
+    "EvaluationJob",
+    "FrameEvaluator",
+    "exclusive",
+    "evaluate_pending",
     "ResultsStore",
-    "draw_unit_sample",
     "RESULTS_FILE",
     "CONFIG_FILE",
 ]
@@ -57,91 +59,6 @@ __all__ = [
 RESULTS_FILE = "results.jsonl"
 CONFIG_FILE = "config.json"
 LOCK_FILE = ".lock"
-SAMPLE_SOURCES = ("depth", "gt")
-#: Settings that change what a record means; a resumed run must keep them.
-FIXED_SETTINGS = ("dataset", "dataset_options", "sample_from", "exclude_sampled")
-
-
-@dataclass
-class EvaluationConfig:
-    """What to evaluate.
-
-    Attributes
-    ----------
-    dataset : registered dataset name; ``dataset_options`` are passed to its reader.
-    ks : numbers of sparse points.
-    samplers : sampler specs (``"geometry:beta=4"``); the first ``uniform`` one is the
-        reference of the paired comparisons (else the first spec).
-    backends : completion backend specs.
-    seeds : non-negative integer seeds; every (frame, K, sampler) is drawn once per seed.
-    frames : frame ids to use (default all); ``limit`` keeps the first N of them.
-    sample_from : ``depth`` (the frame's depth to sample from) or ``gt``.
-    exclude_sampled : leave the sampled pixels out of the metrics.
-    figures : number of frames with qualitative panels (0 = none).
-    plots : draw the error-against-K figures.
-    bootstrap_resamples : resamples of the bootstrap CIs in the report.
-    command : the command line, recorded in run.json.
-    progress : show a tqdm progress bar.
-    """
-
-    dataset: str
-    dataset_options: dict = field(default_factory=dict)
-    ks: Sequence[int] = (100, 200, 300, 500)
-    samplers: Sequence[str] = ("uniform", "geometry")
-    backends: Sequence[str] = ("colorization",)
-    seeds: Sequence[int] = (0, 1, 2)
-    frames: Sequence[str] | None = None
-    limit: int | None = None
-    sample_from: str = "depth"
-    exclude_sampled: bool = False
-    figures: int = 0
-    plots: bool = True
-    bootstrap_resamples: int = 10000
-    command: Sequence[str] | None = None
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        self.ks = tuple(int(k) for k in self.ks)
-        self.seeds = tuple(int(s) for s in self.seeds)
-        self.samplers = tuple(canonical_spec(s) for s in self.samplers)
-        self.backends = tuple(canonical_spec(b) for b in self.backends)
-        self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)
-        for what, values in (
-            ("ks", self.ks),
-            ("samplers", self.samplers),
-            ("backends", self.backends),
-            ("seeds", self.seeds),
-        ):
-            if not values:
-                raise ConfigError(f"{what} is empty; give at least one")
-            if len(set(values)) != len(values):
-                raise ConfigError(f"{what} lists a value twice: {list(values)}")
-        if any(k <= 0 for k in self.ks):
-            raise ConfigError(f"every K must be a positive integer, got {list(self.ks)}")
-        if any(s < 0 for s in self.seeds):
-            raise ConfigError(f"seeds must be non-negative integers, got {list(self.seeds)}")
-        if self.sample_from not in SAMPLE_SOURCES:
-            raise ConfigError(f"sample_from must be one of {SAMPLE_SOURCES}, got {self.sample_from!r}")
-        if self.limit is not None and self.limit <= 0:
-            raise ConfigError(f"limit must be a positive number of frames, got {self.limit}")
-
-    @property
-    def reference_sampler(self) -> str:
-        return next((s for s in self.samplers if parse_spec(s)[0] == "uniform"), self.samplers[0])
-
-    def fixed_settings(self) -> dict:
-        return json.loads(json.dumps({name: getattr(self, name) for name in FIXED_SETTINGS}, default=str))
-
-
-def canonical_spec(spec: str) -> str:
-    """``"geometry: window=7, beta=4"`` → ``"geometry:beta=4,window=7"`` (options sorted)."""
-    return format_spec(*parse_spec(str(spec)))
-
-
-def unit_rng(seed: int, frame_id: str, k: int, sampler: str) -> np.random.Generator:
-    """The generator of one unit, a pure function of (seed, frame id, K, sampler spec)."""
-    entropy = [int(seed), zlib.crc32(frame_id.encode()), int(k), zlib.crc32(canonical_spec(sampler).encode())]
-    return np.random.default_rng(np.random.SeedSequence(entropy))
 
 
 # ----------------------------------------------------------------------------- measures
@@ -183,11 +100,15 @@ def _coverage(ctx: UnitContext) -> dict:
 
 @register_measure("input_error")
 def _input_error(ctx: UnitContext) -> dict:
-    """Error of the sampled input values against GT, when the sampled depth is not the GT."""
+    """Error of the sampled input values against GT, when they are not the GT's (a sampled
+    depth other than the GT, or a frame's own sparse points that differ from it)."""
     source = ctx.frame.depth if ctx.sample_from == "depth" else ctx.frame.gt
-    if source is ctx.frame.gt or np.array_equal(source, ctx.frame.gt):
+    gt_values = ctx.frame.gt[ctx.sample.rows, ctx.sample.cols]
+    if (source is ctx.frame.gt or np.array_equal(source, ctx.frame.gt)) and np.array_equal(
+        ctx.sample.values, gt_values
+    ):
         return {}
-    return sample_error(ctx.sample.values, ctx.frame.gt[ctx.sample.rows, ctx.sample.cols])
+    return sample_error(ctx.sample.values, gt_values)
 
 
 # ----------------------------------------------------------------------------- results file
@@ -195,11 +116,14 @@ class ResultsStore:
     """``results.jsonl``: one JSON record per line, appended atomically.
 
     A line cut off by a kill (no final newline) is dropped when the store is opened, so the
-    next append starts on a fresh line.
+    next append starts on a fresh line. A line that is not JSON, or that ``check`` (a function
+    of a parsed line returning what is wrong with it, or None) refuses, raises
+    :class:`ConfigError` with its line number; ``kind`` names what a line should be.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, check: Callable[[object], str | None] | None = None, kind: str = "results record"):
         self.path = Path(path)
+        self.check, self.kind = check, kind
         self._drop_partial_line()
 
     def _drop_partial_line(self) -> None:
@@ -220,11 +144,18 @@ class ResultsStore:
             if not line.strip():
                 continue
             try:
-                records.append(json.loads(line))
+                record = json.loads(line)
             except ValueError:
                 raise ConfigError(
                     f"{self.path} line {number} is not JSON; remove that line to resume"
                 ) from None
+            problem = self.check(record) if self.check else None
+            if problem:
+                raise ConfigError(
+                    f"{self.path} line {number} is not a {self.kind} ({problem}); "
+                    "remove that line to resume"
+                )
+            records.append(record)
         return records
 
     def append(self, record: dict) -> None:
@@ -249,64 +180,102 @@ def _json_safe(value):
     return value
 
 
-def unit_key(record: dict) -> tuple:
-    return (record["frame"], int(record["k"]), record["sampler"], int(record["seed"]), record["backend"])
-
-
 # ----------------------------------------------------------------------------- the run
-def run_evaluation(config: EvaluationConfig, out_dir):
-    """Run (or resume) the evaluation into ``out_dir`` and write its report.
+@dataclass
+class RunRecords:
+    """What :func:`evaluate_pending` leaves for the report and the figures.
 
-    Returns the :class:`~geosparse.evaluation.report.Summary` built from ``results.jsonl``.
+    records : every record of ``results.jsonl``, in file order.
+    frames : (dataset position, frame id) of the run's frames, in order.
+    dataset : the opened dataset.
+    n_run : the number of units evaluated by this call.
     """
-    from .report import write_report
 
-    started = time.time()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _check_samplers(config.samplers)
-    backends = {spec: get_backend(spec) for spec in config.backends}
-    with _exclusive(out):
-        store = ResultsStore(out / RESULTS_FILE)
-        _check_compatible(config, out, has_results=bool(store.records()))
-        dataset = _open(config)
-        frames = _select_frames(dataset, config)
-        _remember_settings(config, out)  # only once the dataset opened: a typo must not stick
-        finished = {unit_key(r) for r in store.records() if r.get("status") == "ok"}
-        todo = [
-            (pos, fid, [u for u in _frame_units(fid, config) if u not in finished]) for pos, fid in frames
-        ]
-        todo = [t for t in todo if t[2]]
-        n_pending = sum(len(t[2]) for t in todo)
-        with tqdm(
-            total=n_pending, unit="unit", disable=not config.progress, desc="evaluate", dynamic_ncols=True
-        ) as bar:
-            for pos, frame_id, units in todo:
-                for record in _evaluate_frame(dataset, pos, frame_id, units, config, backends):
-                    store.append(record)
-                    bar.update(1)
-        records = store.records()
-        return write_report(config, out, records, frames, dataset, started=started, n_run=n_pending)
+    records: list[dict]
+    frames: list[tuple[int, str]]
+    dataset: Sequence[Frame]
+    n_run: int
 
 
-def _check_samplers(samplers: Sequence[str]) -> None:
-    known = available_samplers()
-    for spec in samplers:
-        name = parse_spec(spec)[0]
-        if name not in known:
-            raise UnknownNameError(f"unknown sampler {name!r} in {spec!r}; choose one of {', '.join(known)}")
+def open_backends(config: EvaluationConfig) -> dict:
+    """Backend spec → backend, for every backend of ``config``, once every spec is checked."""
+    check_specs(config)
+    return {spec: get_backend(spec) for spec in config.backends}
+
+
+def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords:
+    """Evaluate the units of ``config`` that ``out`` holds no successful record of; append theirs.
+
+    The caller holds :func:`exclusive` on ``out``; ``session`` is an executor session
+    (:mod:`geosparse.executors`) started with :class:`EvaluationJob` of ``config``. Records
+    are appended in the order they arrive; a unit that already has a record from this call,
+    or a successful one on disk, is never appended again.
+    """
+    store = ResultsStore(out / RESULTS_FILE, check=record_problem)
+    _check_compatible(config, out, has_results=bool(store.records()))
+    dataset = _open(config)
+    frames = _select_frames(dataset, config)
+    _remember_settings(config, out)  # only once the dataset opened: a typo must not stick
+    finished = {unit_key(r) for r in store.records() if r.get("status") == "ok"}
+    todo = [
+        FrameTask(pos, fid, tuple(u for u in frame_units(fid, config) if u not in finished))
+        for pos, fid in frames
+    ]
+    todo = [t for t in todo if t.units]
+    n_pending = sum(len(t.units) for t in todo)
+    with tqdm(
+        total=n_pending, unit="unit", disable=not config.progress, desc="evaluate", dynamic_ncols=True
+    ) as bar:
+        for record in session.run(todo):
+            key = unit_key(record)
+            if key in finished:
+                continue
+            finished.add(key)
+            store.append(record)
+            bar.update(1)
+            if postfix := session.progress():
+                bar.set_postfix(postfix, refresh=False)
+    return RunRecords(store.records(), frames, dataset, n_pending)
 
 
 @contextlib.contextmanager
-def _exclusive(out: Path) -> Iterator[None]:
-    with open(out / LOCK_FILE, "w") as fh:
+def exclusive(out: Path) -> Iterator[None]:
+    """Hold the fcntl lock of ``out/.lock`` while the block runs, then remove the file: a
+    second evaluation into ``out`` is refused.
+
+    The kernel drops an fcntl lock when its process ends, however it ends, so a ``.lock`` left
+    by a killed run locks nothing and is reused. The file is removed while still locked; a run
+    that opened it just before then finds, once it holds the lock, that the path names another
+    file (or none) and starts over, so two runs never hold locks on different files.
+    """
+    path = out / LOCK_FILE
+    while True:
+        fh = open(path, "a")
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
+            fh.close()
             raise ConfigError(
                 f"another evaluation is writing to {out}; wait for it or use another --out"
             ) from None
+        if _names_file(path, fh):
+            break
+        fh.close()
+    try:
         yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+        fh.close()
+
+
+def _names_file(path: Path, fh) -> bool:
+    try:
+        named = os.stat(path)
+    except FileNotFoundError:
+        return False
+    held = os.fstat(fh.fileno())
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
 
 
 def _check_compatible(config: EvaluationConfig, out: Path, has_results: bool) -> None:
@@ -316,10 +285,9 @@ def _check_compatible(config: EvaluationConfig, out: Path, has_results: bool) ->
         return
     if not path.is_file():
         raise ConfigError(f"{out} has {RESULTS_FILE} but no {CONFIG_FILE}; use another --out")
-    stored, wanted = json.loads(path.read_text()), config.fixed_settings()
-    changed = [n for n in FIXED_SETTINGS if stored.get(n) != wanted[n]]
+    changed = changed_settings(read_settings(path), config.fixed_settings(), FIXED_SETTINGS)
     if changed:
-        details = "; ".join(f"{n}: was {stored.get(n)!r}, now {wanted[n]!r}" for n in changed)
+        details = "; ".join(changed)
         raise ConfigError(
             f"{out} holds results made with other settings ({details}); "
             "use another --out, or the original settings to resume"
@@ -327,8 +295,6 @@ def _check_compatible(config: EvaluationConfig, out: Path, has_results: bool) ->
 
 
 def _remember_settings(config: EvaluationConfig, out: Path) -> None:
-    from ..io import atomic_write
-
     with atomic_write(out / CONFIG_FILE) as tmp:
         tmp.write_text(json.dumps(config.fixed_settings(), indent=2, sort_keys=True) + "\n")
 
@@ -363,16 +329,6 @@ def _select_frames(dataset, config: EvaluationConfig) -> list[tuple[int, str]]:
     return frames
 
 
-def _frame_units(frame_id: str, config: EvaluationConfig) -> list[tuple]:
-    return [
-        (frame_id, k, s, seed, b)
-        for k in config.ks
-        for s in config.samplers
-        for seed in config.seeds
-        for b in config.backends
-    ]
-
-
 def _failure(unit: tuple, exc: BaseException, stage: str) -> dict:
     frame_id, k, sampler, seed, backend = unit
     return {
@@ -386,34 +342,6 @@ def _failure(unit: tuple, exc: BaseException, stage: str) -> dict:
         "error": f"{type(exc).__name__}: {exc}",
         "traceback": traceback.format_exc(limit=4),
     }
-
-
-def prepare_frame(dataset, position: int, sample_from: str) -> tuple[Frame, SurfaceNormals | None, float]:
-    """Load a frame and its default-option normals (shared by every draw); seconds spent."""
-    frame = dataset[position]
-    start = time.perf_counter()
-    normals = estimate_normals(_source(frame, sample_from), frame.intrinsics) if frame.intrinsics else None
-    return frame, normals, time.perf_counter() - start
-
-
-def _source(frame: Frame, sample_from: str) -> np.ndarray:
-    return frame.depth if sample_from == "depth" else frame.gt
-
-
-def draw_unit_sample(
-    frame: Frame, normals, k: int, sampler: str, seed: int, sample_from: str
-) -> SparseSample:
-    """The sparse input of one unit, reproducible from its parameters."""
-    return sample(
-        _source(frame, sample_from),
-        k,
-        sampler=sampler,
-        intrinsics=frame.intrinsics,
-        rng=unit_rng(seed, frame.id, k, sampler),
-        rgb=frame.rgb,
-        labels=frame.labels,
-        normals=normals,
-    )
 
 
 def measure_unit(
@@ -477,6 +405,52 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
             }
 
 
-def config_dict(config: EvaluationConfig) -> dict:
-    """The config as plain JSON data (for run.json)."""
-    return json.loads(json.dumps(asdict(config), default=str))
+# ----------------------------------------------------------------------------- executor job
+def check_specs(config: EvaluationConfig) -> None:
+    """Refuse an unknown sampler or backend, or an option one of them does not declare or a
+    value that does not fit it, before any unit runs and without building anything (no
+    weights load, nothing is drawn)."""
+    for spec in config.samplers:
+        check_sampler_spec(spec)
+    for spec in config.backends:
+        check_backend_spec(spec)
+
+
+@dataclass
+class EvaluationJob:
+    """The per-frame work of an evaluation, as an executor runs it (:mod:`geosparse.executors`).
+
+    It travels to the workers as ``config`` alone: each worker builds its own backends (weights
+    load once per worker) and opens the dataset itself. Measures registered with
+    :func:`register_measure` in the driver exist in a worker only if the module that registers
+    them is imported there too.
+    """
+
+    config: EvaluationConfig
+
+    def check(self) -> None:
+        check_specs(self.config)
+
+    def open(self) -> FrameEvaluator:
+        return FrameEvaluator(self.config, open_backends(self.config))
+
+    def lost(self, unit: tuple, message: str) -> dict:
+        record = _failure(unit, WorkerLostError(message), "worker")
+        record["traceback"] = None
+        return record
+
+
+class FrameEvaluator:
+    """One worker's backends and its dataset, opened on the first frame it evaluates."""
+
+    def __init__(self, config: EvaluationConfig, backends: dict):
+        self.config, self.backends, self._dataset = config, backends, None
+
+    def run(self, task: FrameTask) -> Iterator[tuple[tuple, dict]]:
+        """``(unit key, record)`` of every unit of ``task``, as each is done."""
+        if self._dataset is None:
+            self._dataset = _open(self.config)
+        for record in _evaluate_frame(
+            self._dataset, task.position, task.frame_id, task.units, self.config, self.backends
+        ):
+            yield unit_key(record), record

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import torch
 
-from ..normals import DEGENERACY_RATIO
+from ..normals import DEFAULT_NORMALS, DEGENERACY_RATIO
 from ._checks import as_depth_batch, check_window, intrinsics_batch
 
 __all__ = ["BatchNormals", "estimate_normals", "backproject"]
@@ -83,8 +83,8 @@ def estimate_normals(
     depth,
     intrinsics,
     *,
-    window: int = 5,
-    min_points: int = 5,
+    window: int = DEFAULT_NORMALS.window,
+    min_points: int = DEFAULT_NORMALS.min_points,
 ) -> BatchNormals:
     """PCA normals and curvature of every pixel of a batch of depth maps (window mode).
 
@@ -94,7 +94,7 @@ def estimate_normals(
         measurement". Negative values raise :class:`~geosparse.errors.InvalidDepthError`.
     intrinsics : one :class:`~geosparse.Intrinsics`, a list of B of them, or a (B, 4)
         tensor ``fx, fy, cx, cy`` (pixels).
-    window : odd k ≥ 3, the k×k window; the cost does not depend on it.
+    window : odd k ≥ 3, the k×k window, at most 2·max(H, W) − 1; the cost does not depend on it.
     min_points : a pixel with fewer valid neighbours (itself included) gets no normal.
 
     Returns
@@ -103,7 +103,7 @@ def estimate_normals(
     """
     depth = as_depth_batch(depth, allow_nonfinite=True)
     table = intrinsics_batch(intrinsics, depth)
-    check_window(window, min_points)
+    check_window(window, min_points, tuple(depth.shape))
     points = backproject(depth, table)
     # On CPU one image at a time keeps the float64 moments (80 bytes a pixel) small.
     step = 1 if depth.device.type == "cpu" else depth.shape[0]

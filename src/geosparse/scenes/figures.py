@@ -12,9 +12,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.patches import Patch
 
-from .reliability import DEFAULT_BETA, reliability
-from .synthetic import MATERIAL_NAMES, Scene
-from .viz import new_figure, save_figure, show_depth, show_error, show_reliability
+from ..normals import DEFAULT_NORMALS
+from ..reliability import DEFAULT_BETA, reliability
+from ..viz import new_figure, save_figure, show_depth, show_error, show_reliability
+from .render import Scene
+from .surfaces import MATERIAL_NAMES
 
 __all__ = ["scene_figure", "save_scene_png", "HOLE_COLOUR"]
 
@@ -25,7 +27,7 @@ _MATERIAL_COLOURS = {0: (0.8, 0.8, 0.75), 1: (0.15, 0.15, 0.15), 2: (0.35, 0.55,
 
 
 def scene_figure(
-    scene: Scene, raw: np.ndarray, *, beta: float = DEFAULT_BETA, window: int = 5, title: str | None = None
+    scene: Scene, raw: np.ndarray, *, beta: float = DEFAULT_BETA, window: int = DEFAULT_NORMALS.window, title: str | None = None
 ):
     """A matplotlib Figure of ``scene`` and its simulated raw depth ``raw`` ((H, W) m, 0 = hole)."""
     h, w = scene.shape
