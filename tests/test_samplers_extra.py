@@ -20,9 +20,12 @@ from geosparse.samplers.spatial import (
     cell_of,
     poisson_disk_indices,
     poisson_disk_radius_bound,
+    poisson_disk_start_radius,
     stratified_grid,
+    stratified_indices,
 )
 
+from . import reference_samplers
 from .exact_laws import fit_p_value, law_of, successive_draw_law, tilted_plane
 
 EXACT_SAMPLERS = [
@@ -277,8 +280,8 @@ def test_poisson_disk_respects_its_minimum_distance(h, w, density, k_frac, seed,
     if candidates.size == 0:
         return
     k = max(1, int(k_frac * candidates.size))
-    weights = rng.random((h, w)) + 0.01 if weighted else None
-    flat, radius = poisson_disk_indices((h, w), candidates, k, rng, weights)
+    weights = np.where(valid, rng.random((h, w)) + 0.01 if weighted else 1.0, 0.0)
+    flat, radius = poisson_disk_indices(weights, k, rng)
     assert flat.size == k and np.unique(flat).size == k and valid.ravel()[flat].all()
     rows, cols = np.divmod(flat, w)
     assert min_pair_distance(rows, cols) >= radius
@@ -307,21 +310,17 @@ def test_poisson_disk_fixed_distance():
 
 
 def test_weighted_poisson_disk_prefers_reliable_pixels():
+    # A random reliability field: weighted draws put the samples on pixels about twice as
+    # reliable as unweighted ones (the field's mean is 0.25), with the same spacing.
     h, w, k = 30, 60, 60
-    weights = np.full((h, w), 0.05)
-    weights[:, : w // 2] = 1.0
-    candidates = np.arange(h * w)
-    left = [
-        np.mean(
-            poisson_disk_indices((h, w), candidates, k, np.random.default_rng(s), weights)[0] % w < w // 2
-        )
-        for s in range(10)
-    ]
-    plain = [
-        np.mean(poisson_disk_indices((h, w), candidates, k, np.random.default_rng(s))[0] % w < w // 2)
-        for s in range(10)
-    ]
-    assert np.mean(left) > np.mean(plain) + 0.05
+    weights = np.random.default_rng(5).random((h, w)) ** 3 + 0.01
+    weighted = [poisson_disk_indices(weights, k, np.random.default_rng(s)) for s in range(40)]
+    plain = [poisson_disk_indices(np.ones((h, w)), k, np.random.default_rng(s)) for s in range(40)]
+    weighted_mean = np.mean([weights.flat[flat].mean() for flat, _ in weighted])
+    plain_mean = np.mean([weights.flat[flat].mean() for flat, _ in plain])
+    assert plain_mean == pytest.approx(weights.mean(), abs=0.02)
+    assert weighted_mean > 1.8 * plain_mean
+    assert np.mean([r for _, r in weighted]) == pytest.approx(np.mean([r for _, r in plain]), rel=0.05)
 
 
 def dart_throwing(order, k: int, radius: float, width: int) -> tuple[int, ...]:
@@ -362,6 +361,76 @@ def test_weighted_poisson_disk_takes_its_first_pixel_by_reliability(serial_numba
         result = sample(depth, 1, sampler="poisson-disk:weight=geometry", intrinsics=intr, normals=normals, rng=rng)
         draws.append(tuple(result.rows * 3 + result.cols))
     assert fit_p_value(draws, successive_draw_law(cosine, 1)) > 1e-3
+
+
+def dyadic_weights(h: int, w: int, seed: int, hole_fraction: float, uniform: bool) -> np.ndarray:
+    """Weights k/8 (exact sums) with holes; 0/1 uint8 for ``uniform``."""
+    rng = np.random.default_rng(seed)
+    present = rng.random((h, w)) >= hole_fraction
+    if uniform:
+        return present.astype(np.uint8)
+    return (rng.integers(1, 9, (h, w)) / 8 * present).astype(np.float32)
+
+
+@settings(max_examples=40, deadline=None)
+@given(h=st.integers(3, 30), w=st.integers(3, 30), hole_fraction=st.floats(0, 0.6), k_frac=st.floats(0, 0.4),
+       seed=st.integers(0, 2**32 - 1), uniform=st.booleans(), fixed=st.booleans())
+def test_poisson_disk_matches_the_slow_reference_on_the_same_uniforms(h, w, hole_fraction, k_frac, seed, uniform,
+                                                                       fixed):
+    # The kernel (urn, cover loops, reopening, radius schedule) against a plain re-statement:
+    # each accepted pixel drawn ∝ weight among the candidates ≥ r from all accepted, r shrunk
+    # by the documented rule when none is left. Exact sums: they agree pixel for pixel.
+    weights = dyadic_weights(h, w, seed, hole_fraction, uniform)
+    n = int(np.count_nonzero(weights))
+    if n == 0:
+        return
+    k = max(1, int(k_frac * n))
+    if fixed:
+        r2, floor2, min_distance = 2.5**2, 2.5**2, 2.5
+    else:
+        r2, floor2, min_distance = poisson_disk_start_radius((h, w), n, k) ** 2, poisson_disk_radius_bound(n, k) ** 2, None
+    flat, radius = poisson_disk_indices(weights, k, np.random.default_rng(seed), min_distance)
+    expected, expected_r2 = reference_samplers.dart_throwing(weights, k, r2, floor2, not fixed,
+                                                             np.random.default_rng(seed))
+    np.testing.assert_array_equal(flat, expected)
+    if k > 1 or fixed:
+        assert radius == pytest.approx(math.sqrt(expected_r2), rel=1e-12)
+
+
+@pytest.mark.parametrize(("h", "w", "k"), [(2, 3, 3), (3, 4, 4), (3, 5, 4)])
+def test_poisson_disk_relaxation_follows_its_exact_law(h, w, k):
+    # The law of (sample set, final radius) on tiny images mixes maximal sets of K pixels at
+    # the start radius with sets that needed one or two shrinks (3×4: three final radii);
+    # reference_samplers.relaxation_law enumerates it from the documented process. Weights:
+    # the exact cos θ of a tilted plane on 2×3 (0.083–0.98), levels 0.2–1 elsewhere.
+    weights = tilted_plane(h, w)[2] if (h, w) == (2, 3) else (1 + np.arange(h * w) % 5).reshape(h, w) / 5
+    n = h * w
+    law = reference_samplers.relaxation_law(
+        weights, k, poisson_disk_start_radius((h, w), n, k) ** 2, poisson_disk_radius_bound(n, k) ** 2
+    )
+    assert len({r2 for _, r2 in law}) >= 2, "the law must mix several final radii"
+    law = {(flat, round(r2, 9)): p for (flat, r2), p in law.items()}
+    rng = np.random.default_rng(13)
+    draws = []
+    for _ in range(4000):
+        flat, radius = poisson_disk_indices(weights, k, rng)
+        draws.append((tuple(sorted(flat)), round(radius**2, 9)))
+    assert fit_p_value(draws, law) > 1e-3
+
+
+@settings(max_examples=40, deadline=None)
+@given(h=st.integers(2, 40), w=st.integers(2, 40), hole_fraction=st.floats(0, 0.7), k_frac=st.floats(0, 0.5),
+       seed=st.integers(0, 2**32 - 1), uniform=st.booleans(), pick_max=st.booleans())
+def test_stratified_matches_the_slow_reference_on_the_same_uniforms(h, w, hole_fraction, k_frac, seed, uniform,
+                                                                     pick_max):
+    weights = dyadic_weights(h, w, seed, hole_fraction, uniform)
+    n = int(np.count_nonzero(weights))
+    if n == 0:
+        return
+    k = max(1, int(k_frac * n))
+    drawn = stratified_indices(weights, k, np.random.default_rng(seed), "max" if pick_max else "random")
+    expected = reference_samplers.stratified(weights, k, np.random.default_rng(seed), pick_max)
+    np.testing.assert_array_equal(drawn, expected)
 
 
 # ----------------------------------------------------------------------------- stereo

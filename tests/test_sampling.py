@@ -13,6 +13,7 @@ from geosparse.errors import ConfigError, InvalidDepthError, NotEnoughPixelsErro
 from geosparse.reliability import DEFAULT_BETA
 from geosparse.samplers.draws import weighted_order, weighted_without_replacement
 
+from . import reference_samplers
 from .conftest import render_sphere, small_intrinsics
 from .exact_laws import fit_p_value, successive_draw_law, tilted_plane
 
@@ -91,6 +92,24 @@ def test_weighted_without_replacement_is_the_start_of_the_order(weights, k_fract
         else:
             drawn = weighted_without_replacement(weights, k, np.random.default_rng(seed))
             np.testing.assert_array_equal(drawn, order[:k])
+
+
+@settings(max_examples=40, deadline=None)
+@given(size=st.sampled_from([1, 5, 63, 64, 65, 700, 4096, 4097, 9000]), zero_fraction=st.floats(0, 0.9),
+       k_fraction=st.floats(0, 1), seed=st.integers(0, 2**32 - 1), dtype=st.sampled_from([np.float32, np.float64]))
+def test_weighted_draws_match_the_slow_reference_on_the_same_uniforms(size, zero_fraction, k_fraction, seed, dtype):
+    # Sizes around the urn's block (64) and group (4096) edges. Dyadic weights make every sum
+    # exact, so the urn (three levels of partial sums, blocks recomputed as draws empty them)
+    # must pick exactly the index of a plain cumulative sum over the weights still left.
+    rng = np.random.default_rng(seed)
+    weights = (rng.integers(1, 64, size) / 8 * (rng.random(size) >= zero_fraction)).astype(dtype)
+    positive = int(np.count_nonzero(weights))
+    if positive == 0:
+        return
+    k = max(1, min(positive, round(k_fraction * positive), 300))
+    drawn = weighted_without_replacement(weights, k, np.random.default_rng(seed + 1))
+    expected = reference_samplers.successive_draws(weights, k, np.random.default_rng(seed + 1))
+    np.testing.assert_array_equal(drawn, expected)
 
 
 @pytest.mark.parametrize("beta", [None, 3.0])

@@ -2,6 +2,7 @@
 
 - :mod:`.registry`: :func:`sample`, :func:`register_sampler`, :class:`SampleRequest`,
   :class:`SparseSample`; it knows no sampler.
+- :mod:`.urn`: the weighted urn (draw ∝ weight, take out) the numba kernels draw from.
 - :mod:`.draws`: successive weighted draws without replacement, and uniform draws.
 - :mod:`.paper`: ``uniform`` and ``geometry`` (METHOD §2, steps 5–6).
 - :mod:`.spatial`: ``stratified`` and ``poisson-disk``.

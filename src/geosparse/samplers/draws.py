@@ -1,35 +1,52 @@
 """Random orders of indices: successive weighted draws without replacement, and uniform draws.
 
-Every weighted sampler draws through :func:`weighted_order` or
-:func:`weighted_without_replacement`, so the law of METHOD §2 step 5 is written once: index i
-comes first with probability w_i / Σ w, and each later position takes one of the indices not
-yet drawn with probability ∝ its weight. Indices of weight 0 are never drawn.
+Every weighted sampler draws ∝ weight through the urn of :mod:`.urn` (these functions, or its
+kernels directly), so the law of METHOD §2 step 5 is written once: index i comes first with
+probability w_i / Σ w, and each later position takes one of the indices not yet drawn with
+probability ∝ its weight. Indices of weight 0 are never drawn.
 
-The implementation is Efraimidis–Spirakis: each positive weight gets the key E_i / w_i with
-E_i ~ Exp(1) independent; sorting by key gives exactly the successive-draw order (the minimum
-of independent exponentials of rates w_i is the one of rate w_i with probability w_i / Σ w,
-and by memorylessness the rest start afresh). The keys come from one
-``rng.standard_exponential(M)`` call, M the number of positive weights, so
-``weighted_without_replacement(w, k, rng)`` is ``weighted_order(w, rng)[:k]`` for the same
-generator state, and a given seed gives the same draws in every sampler that uses them.
+Each draw takes one uniform ``rng.random()`` and goes down the urn's three levels of partial
+sums (O(N^⅓)); the urn is filled once in O(N). K = 500 draws from a VGA map of weights read
+the map once instead of drawing, dividing and partitioning a key per pixel. The uniforms come
+one by one from the generator, so ``weighted_without_replacement(w, k, rng)`` is
+``weighted_order(w, rng)[:k]`` for the same generator state, and a given seed gives the same
+draws in every sampler that uses them.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ..errors import NotEnoughPixelsError
+from . import urn
 
 __all__ = ["weighted_order", "weighted_without_replacement", "uniform_without_replacement"]
 
 
-def _exponential_keys(weights, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """The indices of the positive ``weights`` and their keys E_i / w_i (float64)."""
-    weights = np.asarray(weights).ravel()  # float32 scores stay float32; the keys are float64
-    positive = np.flatnonzero(weights > 0)
-    keys = rng.standard_exponential(positive.size)
-    keys /= weights[positive]
-    return positive, keys
+@numba.njit(cache=True)
+def _successive_draws(weights, k, rng):
+    """Up to ``k`` successive draws ∝ the flat ``weights``, in draw order (all of positive
+    weight for k < 0); fewer only when fewer weights are positive."""
+    state = urn.new_urn(weights)
+    drawn = np.empty(weights.size if k < 0 else k, dtype=np.int64)
+    count = 0
+    while count < drawn.size:
+        i = urn.draw(state, rng.random())
+        if i == urn.EMPTY:
+            break
+        if i == urn.MISSED:  # rounding: draw again with a new uniform
+            continue
+        drawn[count] = i
+        count += 1
+        urn.take_out(state, i)
+    return drawn[:count]
+
+
+def _flat_weights(weights) -> np.ndarray:
+    # float32 scores stay float32 (the urn sums in float64); other dtypes become float64
+    weights = np.ascontiguousarray(weights).ravel()
+    return weights if weights.dtype in (np.float32, np.float64) else weights.astype(np.float64)
 
 
 def weighted_order(weights, rng: np.random.Generator) -> np.ndarray:
@@ -38,33 +55,29 @@ def weighted_order(weights, rng: np.random.Generator) -> np.ndarray:
     Parameters
     ----------
     weights : (N,) (or any shape, flattened) non-negative finite weights.
-    rng : the generator; one ``standard_exponential`` call of M values is drawn from it.
+    rng : the generator; one ``rng.random()`` is drawn from it per index (more only in the
+        rare case where rounding misses, see :mod:`.urn`).
 
     Returns
     -------
     (M,) int64, a permutation of ``np.flatnonzero(weights > 0)``: position 0 holds i with
     probability w_i / Σ w, and given positions 0..j−1, position j holds each remaining i with
-    probability w_i / (Σ of the remaining weights). O(N log N).
+    probability w_i / (Σ of the remaining weights). O(N + M·N^⅓).
     """
-    positive, keys = _exponential_keys(weights, rng)
-    # NumPy's default sort is ~5× faster than a stable one on float64; equal keys, the only
-    # case where the two differ, have probability ~0 and would still be ordered the same way
-    # on every run.
-    return positive[np.argsort(keys)]
+    return _successive_draws(_flat_weights(weights), -1, rng)
 
 
 def weighted_without_replacement(weights, k: int, rng: np.random.Generator) -> np.ndarray:
     """The first ``k`` indices of :func:`weighted_order` (the same ones, for the same generator
-    state), in draw order, in O(N).
+    state), in draw order, in O(N + k·N^⅓).
 
     weights : (N,) non-negative finite weights, at least ``k`` of them positive.
     Raises :class:`~geosparse.errors.NotEnoughPixelsError` when fewer than k are positive.
     """
-    positive, keys = _exponential_keys(weights, rng)
-    if k > positive.size:
-        raise NotEnoughPixelsError(f"asked for {k} draws but only {positive.size} weights are positive")
-    chosen = np.argpartition(keys, k - 1)[:k] if k < positive.size else np.arange(positive.size)
-    return positive[chosen[np.argsort(keys[chosen], kind="stable")]]
+    drawn = _successive_draws(_flat_weights(weights), int(k), rng)
+    if drawn.size < k:
+        raise NotEnoughPixelsError(f"asked for {k} draws but only {drawn.size} weights are positive")
+    return drawn
 
 
 def uniform_without_replacement(candidates: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:

@@ -4,17 +4,24 @@
   grid; every cell with drawable pixels gets ⌊K/C⌋ or ⌈K/C⌉ samples (C such cells, the
   extra ones to cells chosen uniformly at random), a cell with fewer drawable pixels than
   its share hands the rest to the other cells, again uniformly at random, so empty cells
-  bias nothing. Inside a cell the pixels are drawn uniformly (default), ∝ reliability
-  (``weight=geometry``), or the most reliable are taken (``weight=geometry,pick=max``).
-  When K ≤ C every cell receives at most one sample.
-- ``poisson-disk``: blue noise (Xiong et al. 2020). Candidates are visited in a random order
-  (uniform, or ∝ reliability with ``weight=geometry``: the order of successive weighted draws
-  without replacement) and a pixel is accepted when no accepted pixel lies closer than r
-  (dart throwing). The largest r (bisection, 1 % relative) for which K pixels get accepted
-  is used, so the result has exactly K pixels, **every pair at least r pixels apart**, and
-  ``r ≥ max(1, (√(N/(πK)) − 0.71)/1.01)`` with N the drawable pixels (a maximal set of
-  radius r covers every candidate with disks of at most π(r + 1/√2)² pixels, so dart
-  throwing reaches K whenever that is ≤ N/K). ``min_distance=r`` fixes r instead.
+  bias nothing. Inside a cell the pixels are drawn uniformly (default), by successive draws
+  ∝ reliability (``weight=geometry``), or the most reliable are taken, ties at random
+  (``weight=geometry,pick=max``). When K ≤ C every cell receives at most one sample. One
+  pass counts the drawable pixels of each cell, a second draws inside the cells that have
+  a quota.
+- ``poisson-disk``: blue noise (Xiong et al. 2020) with a guaranteed spacing: **every pair of
+  the K pixels is at least r pixels apart**. Pixels are accepted one at a time, each drawn
+  uniformly (or ∝ reliability with ``weight=geometry``) among the candidates that are at
+  least r from every pixel accepted so far — the law of dart throwing in the order of
+  successive draws (weighted) without replacement. When no candidate is left (the accepted
+  set is maximal) before K are accepted, r shrinks and the throwing goes on among the
+  candidates now at least r from all accepted ones (relaxation dart throwing, McCool & Fiume
+  1992): see :func:`poisson_disk_indices` for the radii. The radius reported is the last
+  one, so the K pixels are pairwise ≥ r apart, and ``r ≥ max(1, √(N/(πK)) − 1/√2)`` with N
+  the drawable pixels (a maximal set of radius r covers every candidate with disks of at
+  most π(r + 1/√2)² pixels, so it has ≥ K pixels whenever that is ≤ N/K, and r never
+  shrinks below that). ``min_distance=r`` fixes r instead (plain dart throwing, which may
+  give fewer than K).
 
 With ``weight=geometry`` both take the options of
 :data:`~geosparse.reliability.ReliabilityOptions` (β, neighbourhood, optional terms).
@@ -31,7 +38,7 @@ import numpy as np
 from ..errors import ConfigError, NotEnoughPixelsError
 from ..options import Range, check_value
 from ..reliability import ReliabilityOptions
-from .draws import weighted_order
+from . import urn
 from .paper import geometry_weights
 from .registry import SampleRequest, register_sampler
 
@@ -41,6 +48,7 @@ __all__ = [
     "stratified_indices",
     "poisson_disk_indices",
     "poisson_disk_radius_bound",
+    "poisson_disk_start_radius",
     "RECOMMENDED_SAMPLER",
 ]
 
@@ -52,8 +60,14 @@ __all__ = [
 #: the paper's method, as its default.
 RECOMMENDED_SAMPLER = "poisson-disk:weight=geometry"
 
-#: Relative precision of the bisection on the Poisson-disk radius.
-RADIUS_TOLERANCE = 0.01
+#: The Poisson-disk radius starts at START_FACTOR · √(N/K): above the ≈ 0.83 · √(N/K) at which
+#: random dart throwing jams with K points in the plane (jamming coverage 0.547 of disks of
+#: radius r/2), so the first maximal set has fewer than K points and the relaxation fills it.
+START_FACTOR = 0.9
+#: After a maximal set of M < K points at radius r the radius becomes
+#: r · clip(√(M/K), SHRINK_LEAST, SHRINK_MOST): the scale at which M points of that density
+#: would be K, in steps of at least 1 % (the old bisection's precision) and at most 15 %.
+SHRINK_LEAST, SHRINK_MOST = 0.85, 0.99
 
 #: A fixed Poisson-disk radius, in pixels.
 MinDistance = Annotated[float, Range(1)]
@@ -74,18 +88,14 @@ def pixel_weights(request: SampleRequest, weight: Weight, geometry_options: Reli
     return None
 
 
-def _weighted_visit(weights: np.ndarray, candidates: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Positions 0..N−1 of ``candidates`` in the order of successive draws ∝ their weight."""
-    order = weighted_order(np.asarray(weights).ravel()[candidates], rng)
-    if order.size != candidates.size:
-        raise ConfigError("weighted candidates must all have a positive weight")
-    return order
-
-
-def _candidates(request: SampleRequest, weights: np.ndarray | None) -> tuple[np.ndarray, str]:
+def drawable_weights(request: SampleRequest, weights: np.ndarray | None) -> tuple[np.ndarray, int, str]:
+    """The (H, W) C-contiguous weights the kernels draw by (the reliability, or 1 on the valid
+    pixels as uint8), the number of drawable pixels and what they are called."""
     if weights is None:
-        return np.flatnonzero(request.valid), "valid pixels"
-    return np.flatnonzero(weights.ravel() > 0), "pixels with a positive reliability"
+        valid = np.ascontiguousarray(request.valid).view(np.uint8)
+        return valid, int(np.count_nonzero(valid)), "valid pixels"
+    weights = np.ascontiguousarray(weights)
+    return weights, int(np.count_nonzero(weights > 0)), "pixels with a positive reliability"
 
 
 # ----------------------------------------------------------------------------- stratified
@@ -147,129 +157,253 @@ def allocate_quotas(capacity: np.ndarray, k: int, rng: np.random.Generator) -> n
     return quota
 
 
-def stratified_indices(
-    shape: tuple[int, int],
-    candidates: np.ndarray,
-    k: int,
-    rng: np.random.Generator,
-    weights: np.ndarray | None = None,
-    pick: str = "random",
-) -> np.ndarray:
-    """``k`` distinct flat indices from ``candidates``, spread over :func:`stratified_grid`.
+@numba.njit(cache=True)
+def _cell_capacity(weights, row_edges, col_edges):
+    """(C,) int64 number of positive weights in each cell (row-major)."""
+    n_cols = col_edges.size - 1
+    capacity = np.zeros((row_edges.size - 1) * n_cols, dtype=np.int64)
+    for i in range(row_edges.size - 1):
+        for y in range(row_edges[i], row_edges[i + 1]):
+            for j in range(n_cols):
+                count = 0
+                for x in range(col_edges[j], col_edges[j + 1]):
+                    count += weights[y, x] > 0
+                capacity[i * n_cols + j] += count
+    return capacity
+
+
+@numba.njit(cache=True)
+def _draw_in_cell(weights, taken, rows, cols, rng) -> int:
+    """One successive draw ∝ weight among the untaken positive pixels of the cell (flat index)."""
+    width = weights.shape[1]
+    total = 0.0
+    for y in range(rows[0], rows[1]):
+        for x in range(cols[0], cols[1]):
+            if weights[y, x] > 0 and not taken[y, x]:
+                total += weights[y, x]
+    while True:
+        target = rng.random() * total
+        below = 0.0
+        for y in range(rows[0], rows[1]):
+            for x in range(cols[0], cols[1]):
+                if weights[y, x] > 0 and not taken[y, x]:
+                    below += weights[y, x]
+                    if target < below:
+                        return y * width + x
+        # rounding missed (u · total rounded up to total): draw again
+
+
+@numba.njit(cache=True)
+def _best_in_cell(weights, taken, rows, cols, rng) -> int:
+    """The untaken positive pixel of the cell with the largest weight, ties uniformly at random
+    (the j-th tied pixel in raster order replaces the pick with probability 1/j)."""
+    width = weights.shape[1]
+    best_weight = weights[rows[0], cols[0]] * 0
+    for y in range(rows[0], rows[1]):
+        for x in range(cols[0], cols[1]):
+            if not taken[y, x]:
+                best_weight = max(best_weight, weights[y, x])
+    best, ties = -1, 0
+    for y in range(rows[0], rows[1]):
+        for x in range(cols[0], cols[1]):
+            if weights[y, x] == best_weight and not taken[y, x]:
+                ties += 1
+                if ties == 1 or rng.random() * ties < 1.0:
+                    best = y * width + x
+    return best
+
+
+@numba.njit(cache=True)
+def _draw_in_cells(weights, row_edges, col_edges, quota, pick_max, rng):
+    """(Σ quota,) int64 flat indices: ``quota[c]`` pixels of every cell c, cell by cell."""
+    taken = np.zeros(weights.shape, dtype=np.bool_)
+    chosen = np.empty(quota.sum(), dtype=np.int64)
+    n_cols = col_edges.size - 1
+    count = 0
+    for c in range(quota.size):
+        rows = row_edges[c // n_cols : c // n_cols + 2]
+        cols = col_edges[c % n_cols : c % n_cols + 2]
+        for _ in range(quota[c]):
+            if pick_max:
+                flat = _best_in_cell(weights, taken, rows, cols, rng)
+            else:
+                flat = _draw_in_cell(weights, taken, rows, cols, rng)
+            taken[flat // weights.shape[1], flat % weights.shape[1]] = True
+            chosen[count] = flat
+            count += 1
+    return chosen
+
+
+def stratified_indices(weights: np.ndarray, k: int, rng: np.random.Generator, pick: str = "random") -> np.ndarray:
+    """``k`` distinct flat indices of positive ``weights``, spread over :func:`stratified_grid`.
 
     Parameters
     ----------
-    shape : (H, W) of the image.
-    candidates : (N,) int64 flat indices of the drawable pixels (positive weight if weighted).
-    weights : (H, W) reliability, or None for uniform picks inside each cell.
-    pick : ``"random"`` (uniform, or successive draws ∝ weight inside a cell) or ``"max"``
-        (the highest weights of the cell, ties broken at random; needs ``weights``).
+    weights : (H, W) non-negative weights; the drawable pixels are those > 0. Equal weights
+        (e.g. the valid mask as uint8) give uniform picks inside each cell.
+    pick : ``"random"`` (successive draws ∝ weight inside a cell) or ``"max"`` (the highest
+        weights of the cell, ties broken at random).
 
     Returns (k,) int64 in random order.
     """
     if pick not in ("random", "max"):
         raise ConfigError(f"pick must be 'random' or 'max', got {pick!r}")
-    if pick == "max" and weights is None:
-        raise ConfigError("pick=max takes the most reliable pixel of a cell; it needs weight=geometry")
     if k == 0:
         return np.empty(0, dtype=np.int64)
-    row_edges, col_edges = stratified_grid(shape, k)
-    n_cells = (row_edges.size - 1) * (col_edges.size - 1)
-    cell = cell_of(*np.divmod(candidates, shape[1]), row_edges, col_edges)
-    quota = allocate_quotas(np.bincount(cell, minlength=n_cells), k, rng)
-    n = candidates.size
-    if weights is None:
-        by_key = rng.permutation(n)
-    elif pick == "max":
-        w = np.asarray(weights, dtype=np.float64).ravel()[candidates]
-        shuffled = rng.permutation(n)
-        by_key = shuffled[np.argsort(-w[shuffled], kind="stable")]
-    else:
-        by_key = _weighted_visit(weights, candidates, rng)
-    # Sorting by (cell, rank of key) in one integer sort is several times faster than lexsort.
-    rank = np.empty(n, dtype=np.int64)
-    rank[by_key] = np.arange(n)
-    order = np.argsort(cell * n + rank)
-    sorted_cell = cell[order]
-    first = np.searchsorted(sorted_cell, np.arange(n_cells))
-    rank_in_cell = np.arange(n) - first[sorted_cell]
-    chosen = order[rank_in_cell < quota[sorted_cell]]
-    return candidates[rng.permutation(chosen)]
+    weights = np.ascontiguousarray(weights)
+    row_edges, col_edges = stratified_grid(weights.shape, k)
+    quota = allocate_quotas(_cell_capacity(weights, row_edges, col_edges), k, rng)
+    chosen = _draw_in_cells(weights, row_edges, col_edges, quota, pick == "max", rng)
+    return rng.permutation(chosen)
 
 
 @register_sampler("stratified")
 def _stratified(request: SampleRequest, rng: np.random.Generator, *, weight: Weight = "uniform",
                 pick: Literal["random", "max"] = "random", **geometry_options: Unpack[ReliabilityOptions]):
     """K pixels spread over ≈ K equal cells; ``weight=geometry``, ``pick=max`` choose inside cells."""
+    if pick == "max" and weight != "geometry":
+        raise ConfigError("pick=max takes the most reliable pixel of a cell; it needs weight=geometry")
     weights = pixel_weights(request, weight, geometry_options)
-    candidates, what = _candidates(request, weights)
-    k = request.checked_k(candidates.size, what)
-    return stratified_indices(request.depth.shape, candidates, k, rng, weights, pick), weights
+    drawable, available, what = drawable_weights(request, weights)
+    k = request.checked_k(available, what)
+    return stratified_indices(drawable, k, rng, pick), weights
 
 
 # ----------------------------------------------------------------------------- Poisson disk
-@numba.njit(cache=True)
-def _dart_throwing(rows, cols, height, width, radius, k):
-    """Indices into (rows, cols), in visiting order, of the first ≤ k points that are at
-    least ``radius`` from every earlier accepted point. A background grid of cells of side
-    radius/√2 holds at most one accepted point each; neighbours closer than radius lie
-    within two cells."""
-    side = radius / math.sqrt(2.0)
-    grid_h = int(height / side) + 1
-    grid_w = int(width / side) + 1
-    grid = np.full((grid_h, grid_w), -1, dtype=np.int64)
-    accepted = np.empty(k, dtype=np.int64)
-    r2 = radius * radius
-    count = 0
-    for i in range(rows.size):
-        y = rows[i]
-        x = cols[i]
-        gy = int(y / side)
-        gx = int(x / side)
-        if grid[gy, gx] >= 0:
+@numba.njit(cache=True, fastmath={"reassoc", "nsz"})
+def _cover(state, nearest, i, r2, width) -> int:
+    """Take out of the urn every pixel closer than √r2 to pixel ``i`` (``i`` included) and
+    lower their ``nearest`` squared distances to it; returns how many were in the urn.
+
+    The urn's sums lose the weights taken out by subtraction (:func:`urn.take_out_run`'s
+    rule), written out here row segment by row segment: one call per row costs more than
+    the work."""
+    live, block_sum, group_sum = state
+    height = nearest.size // width
+    y, x = i // width, i % width
+    reach = int(math.sqrt(r2))
+    removed = 0
+    for yy in range(max(0, y - reach), min(height, y + reach + 1)):
+        dy2 = (yy - y) * (yy - y)
+        span = int(math.sqrt(max(r2 - dy2, 0.0)))
+        while span >= 0 and dy2 + span * span >= r2:
+            span -= 1
+        if span < 0:
             continue
-        ok = True
-        for ny in range(max(gy - 2, 0), min(gy + 3, grid_h)):
-            for nx in range(max(gx - 2, 0), min(gx + 3, grid_w)):
-                j = grid[ny, nx]
-                if j >= 0:
-                    dy = y - rows[j]
-                    dx = x - cols[j]
-                    if dy * dy + dx * dx < r2:
-                        ok = False
-                        break
-            if not ok:
-                break
-        if ok:
-            grid[gy, gx] = i
+        first, last = yy * width + max(0, x - span), yy * width + min(width - 1, x + span)
+        offset = np.int32(first - yy * width - x)
+        base = np.int32(dy2)
+        start = first
+        while start <= last:
+            b = start // urn.BLOCK
+            stop = min(last, (b + 1) * urn.BLOCK - 1)
+            lost = 0.0
+            for j in range(start, stop + 1):
+                dx = offset + np.int32(j - first)
+                nearest[j] = min(nearest[j], base + dx * dx)
+                w = live[j]
+                lost += np.float64(w)
+                removed += w > 0
+                live[j] = 0
+            block_sum[b] -= lost
+            group_sum[b // urn.GROUP] -= lost
+            start = stop + 1
+    return removed
+
+
+@numba.njit(cache=True, fastmath={"reassoc", "nsz"})
+def _reopen(state, weights, nearest, r2) -> tuple[int, int]:
+    """Put back into the urn every pixel of positive weight at least √r2 from all accepted
+    pixels; returns how many there are, and the largest ``nearest`` of a positive pixel."""
+    live, block_sum, group_sum = state
+    count = 0
+    farthest = 0
+    for b in range(block_sum.size):
+        total = 0.0
+        for j in range(b * urn.BLOCK, min(live.size, (b + 1) * urn.BLOCK)):
+            w = weights[j]
+            d2 = nearest[j]
+            positive = w > 0
+            is_open = positive & (d2 >= r2)
+            w = w if is_open else 0
+            live[j] = w
+            total += np.float64(w)
+            count += is_open
+            farthest = max(farthest, d2 if positive else 0)
+        block_sum[b] = total
+    urn.refresh_groups(state, 0, group_sum.size - 1)
+    return count, farthest
+
+
+@numba.njit(cache=True)
+def _relaxed_dart_throwing(weights, width, k, r2, r2_floor, relax, shrink_least, shrink_most, rng):
+    """Up to ``k`` flat indices of positive ``weights`` (flat), pairwise ≥ √r2 apart, in
+    acceptance order, and the final r². Each pixel is drawn ∝ weight among the positive ones
+    at least √r2 from all accepted; with ``relax``, a maximal set of fewer than k shrinks r²
+    (never below ``r2_floor``) and the throwing goes on."""
+    state = urn.new_urn(weights)
+    nearest = np.full(weights.size, np.iinfo(np.int32).max, dtype=np.int32)
+    in_urn = np.count_nonzero(state[0])
+    accepted = np.empty(k, dtype=np.int64)
+    count = 0
+    while True:
+        while count < k and in_urn > 0:
+            i = urn.draw(state, rng.random())
+            if i < 0:  # missed by rounding (or sums a few ulps off 0): exact sums, new uniform
+                urn.fill(state)
+                continue
             accepted[count] = i
             count += 1
-            if count == k:
-                break
-    return accepted[:count]
+            in_urn -= _cover(state, nearest, i, r2, width)
+        if count == k or not relax:
+            break
+        factor = min(shrink_most, max(shrink_least, math.sqrt(count / k)))
+        r2 = max(r2_floor, r2 * factor * factor)
+        in_urn, farthest = _reopen(state, weights, nearest, r2)
+        if in_urn == 0:
+            if farthest == 0:
+                break  # every drawable pixel is accepted
+            # no squared pixel distance lies in [r2, old r2): go straight to the largest one below
+            r2 = float(farthest)
+            in_urn, _ = _reopen(state, weights, nearest, r2)
+    return accepted[:count], r2
 
 
 def poisson_disk_radius_bound(n_candidates: int, k: int) -> float:
     """The least radius (pixels) the Poisson-disk sampler reaches for K of N candidates:
-    ``max(1, (√(N/(πK)) − 1/√2)/(1 + RADIUS_TOLERANCE))``."""
-    return max(1.0, (math.sqrt(n_candidates / (math.pi * k)) - math.sqrt(0.5)) / (1 + RADIUS_TOLERANCE))
+    ``max(1, √(N/(πK)) − 1/√2)``; a maximal set at this radius has at least K pixels."""
+    return max(1.0, math.sqrt(n_candidates / (math.pi * k)) - math.sqrt(0.5))
+
+
+def poisson_disk_start_radius(shape: tuple[int, int], n_candidates: int, k: int) -> float:
+    """The radius the relaxation starts from: START_FACTOR · √(N/K), between
+    :func:`poisson_disk_radius_bound` and the image diagonal."""
+    bound = poisson_disk_radius_bound(n_candidates, k)
+    return max(bound, min(math.hypot(*shape), START_FACTOR * math.sqrt(n_candidates / k)))
 
 
 def poisson_disk_indices(
-    shape: tuple[int, int],
-    candidates: np.ndarray,
+    weights: np.ndarray,
     k: int,
     rng: np.random.Generator,
-    weights: np.ndarray | None = None,
     min_distance: float | None = None,
 ) -> tuple[np.ndarray, float]:
-    """Blue-noise choice of ``k`` of the ``candidates`` with a guaranteed pair distance.
+    """Blue-noise choice of ``k`` pixels of positive ``weights`` with a guaranteed pair distance.
+
+    Pixels are accepted one at a time, each drawn ∝ weight among the positive pixels at least
+    r from every accepted one (with equal weights: uniformly), until k are accepted or none is
+    left. With ``min_distance`` r is fixed. Otherwise r starts at
+    :func:`poisson_disk_start_radius`, and whenever no pixel is left with M < k accepted, r
+    becomes ``max(bound, r · clip(√(M/k), SHRINK_LEAST, SHRINK_MOST))`` (bound =
+    :func:`poisson_disk_radius_bound`; if no pixel distance lies between the new and the old r,
+    the largest one below the old r) and the pixels at least r from all accepted ones are
+    drawn from again. All accepted pixels are ≥ the final r apart, since r only shrinks.
 
     Parameters
     ----------
-    shape : (H, W). candidates : (N,) int64 flat indices (positive weight if weighted).
-    weights : (H, W) reliability: visiting order of successive draws ∝ weight; None = uniform.
-    min_distance : fixed radius r in pixels; None = the largest r that still gives k.
+    weights : (H, W) non-negative weights (the valid mask as uint8 for uniform draws).
+    min_distance : fixed radius r in pixels; None = the relaxation above, which always
+        reaches k when k ≤ the number of positive weights.
 
     Returns
     -------
@@ -278,50 +412,37 @@ def poisson_disk_indices(
     """
     if k == 0:
         return np.empty(0, dtype=np.int64), math.inf
-    if weights is None:
-        order = rng.permutation(candidates.size)
-    else:
-        order = _weighted_visit(weights, candidates, rng)
-    visit = candidates[order]
-    rows, cols = (np.ascontiguousarray(a, dtype=np.float64) for a in np.divmod(visit, shape[1]))
-    h, w_ = shape
-
-    def throw(radius: float) -> np.ndarray:
-        return visit[_dart_throwing(rows, cols, h, w_, radius, k)]
-
+    weights = np.ascontiguousarray(weights)
+    height, width = weights.shape
+    if height * height + width * width >= 2**31:
+        raise ConfigError(f"poisson-disk keeps squared pixel distances in int32; {width}x{height} is too large")
+    n_candidates = int(np.count_nonzero(weights > 0))
     if min_distance is not None:
         radius = check_value(min_distance, MinDistance, "min_distance")
-        return throw(radius), radius
-    diagonal = math.hypot(h, w_)
-    if k == 1:
-        return visit[:1], diagonal
-    low, best = 1.0, visit[:k]
-    high = min(diagonal, 2.0 * math.sqrt(candidates.size / k) + 2.0)
-    found = throw(high)
-    while found.size == k and high < diagonal:
-        low, best, high = high, found, min(diagonal, 2.0 * high)
-        found = throw(high)
-    while high - low > RADIUS_TOLERANCE * low:
-        middle = 0.5 * (low + high)
-        found = throw(middle)
-        if found.size == k:
-            low, best = middle, found
-        else:
-            high = middle
-    return best, low
+        floor = radius
+    else:
+        radius = poisson_disk_start_radius(weights.shape, n_candidates, k)
+        floor = poisson_disk_radius_bound(n_candidates, k)
+    flat, r2 = _relaxed_dart_throwing(
+        weights.ravel(), width, int(k), radius * radius, floor * floor, min_distance is None,
+        SHRINK_LEAST, SHRINK_MOST, rng,
+    )
+    if k == 1 and min_distance is None:
+        return flat, math.hypot(height, width)  # no pair: any radius holds
+    return flat, math.sqrt(r2)
 
 
 @register_sampler("poisson-disk")
 def _poisson_disk(request: SampleRequest, rng: np.random.Generator, *, weight: Weight = "uniform",
                   min_distance: MinDistance | None = None, **geometry_options: Unpack[ReliabilityOptions]):
-    """K blue-noise pixels, all pairs ≥ r apart; ``weight=geometry`` visits reliable pixels first."""
+    """K blue-noise pixels, all pairs ≥ r apart; ``weight=geometry`` draws reliable pixels first."""
     weights = pixel_weights(request, weight, geometry_options)
-    candidates, what = _candidates(request, weights)
-    k = request.checked_k(candidates.size, what)
-    flat, radius = poisson_disk_indices(request.depth.shape, candidates, k, rng, weights, min_distance)
+    drawable, available, what = drawable_weights(request, weights)
+    k = request.checked_k(available, what)
+    flat, radius = poisson_disk_indices(drawable, k, rng, min_distance)
     if flat.size < k and not request.allow_fewer:
         raise NotEnoughPixelsError(
             f"only {flat.size} of k={k} pixels fit at min_distance={radius:g} px; "
-            "lower min_distance, leave it out (the largest that fits is used), or pass allow_fewer=True"
+            "lower min_distance, leave it out (the radius then shrinks until k fit), or pass allow_fewer=True"
         )
     return flat, weights
