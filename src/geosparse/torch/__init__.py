@@ -4,7 +4,9 @@
   reproducibly under multi-worker loading; :class:`FrameDataset` turns any geosparse dataset
   into a :class:`torch.utils.data.Dataset` of tensors.
 * :func:`estimate_normals`, :func:`reliability` and :func:`sample` are batched (B, H, W)
-  versions of the NumPy path's window mode, on CPU or CUDA, with the same definitions.
+  versions of the NumPy path's window mode, on CPU or CUDA, with the same definitions;
+  :func:`sample` also draws ``stratified`` and ``poisson-disk`` (the recommended
+  ``poisson-disk:weight=geometry``) with the NumPy samplers' laws (:mod:`.spatial`).
 
 Importing :mod:`geosparse` never imports torch; only this subpackage does. Importing it
 selects numba's fork-safe threading layer, so that forked DataLoader workers can run the

@@ -1,9 +1,11 @@
-"""Batched sparse-depth draws in torch (METHOD §2, steps 5–6).
+"""Batched sparse-depth draws in torch (METHOD §2, steps 5–6, and the coverage-aware samplers).
 
-Every sample of a batch gets exactly K distinct pixels, drawn without replacement with
-probability ∝ its weights (successive draws) by the Efraimidis–Spirakis keys
-``log E − log w`` with E ~ Exp(1): the K smallest keys (``topk``) are distributed exactly as
-K successive weighted draws, in draw order. Weight 0 is never drawn.
+Every sample of a batch gets exactly K distinct pixels. ``geometry`` and ``uniform`` draw
+without replacement with probability ∝ their weights (successive draws) by the
+Efraimidis–Spirakis keys ``log E − log w`` with E ~ Exp(1): the K smallest keys (``topk``) are
+distributed exactly as K successive weighted draws, in draw order. Weight 0 is never drawn.
+``stratified`` and ``poisson-disk`` (the recommended ``poisson-disk:weight=geometry``) are the
+batched forms of the NumPy samplers, with their laws (:mod:`geosparse.torch.spatial`).
 """
 
 from __future__ import annotations
@@ -14,15 +16,27 @@ import torch
 
 from ..errors import ConfigError, NotEnoughPixelsError, UnknownNameError
 from ..normals import DEFAULT_NORMALS
+from ..options import check_value, parse_spec
 from ..reliability import DEFAULT_BETA
+from ..samplers.spatial import MinDistance
 from ._checks import as_depth_batch
 from .normals import estimate_normals
 from .reliability import angle_score
+from .spatial import poisson_disk_draws, stratified_draws
 
 __all__ = ["BatchSample", "sample", "weighted_without_replacement", "SAMPLERS"]
 
-#: Samplers of the batched path: the paper's ``geometry`` sampler and the ``uniform`` baseline.
-SAMPLERS = ("geometry", "uniform")
+#: Samplers of the batched path: the paper's ``geometry`` sampler, the ``uniform`` baseline,
+#: and the coverage-aware ``stratified`` and ``poisson-disk`` (option ``weight``: ``uniform``
+#: or ``geometry``; ``poisson-disk`` also ``min_distance``).
+SAMPLERS = ("geometry", "uniform", "stratified", "poisson-disk")
+_OPTIONS = {
+    "geometry": {"beta", "window", "min_points"},
+    "uniform": set(),
+    "stratified": {"weight", "beta", "window", "min_points"},
+    "poisson-disk": {"weight", "min_distance", "beta", "window", "min_points"},
+}
+_WEIGHTS = ("uniform", "geometry")
 
 
 @dataclass(frozen=True)
@@ -34,13 +48,16 @@ class BatchSample:
     depth : (B, H, W) float32 metres: the input depth at the K drawn pixels, 0 elsewhere.
     indices : (B, K) int64 flat pixel indices (row·W + col) in draw order.
     weights : (B, H, W) float32 per-pixel scores the sampler used, or None (uniform).
-    sampler : the sampler's name.
+    sampler : the sampler's specification.
+    radius : (B,) float64 Poisson-disk radius in pixels (all pairs of a sample are at least
+        this far apart), or None for the other samplers.
     """
 
     depth: torch.Tensor
     indices: torch.Tensor
     weights: torch.Tensor | None
     sampler: str
+    radius: torch.Tensor | None = None
 
     @property
     def k(self) -> int:
@@ -115,32 +132,58 @@ def sample(
         unless ``allow_nonfinite``.
     k : pixels per sample (> 0); more than a sample can give raises
         :class:`~geosparse.errors.NotEnoughPixelsError`.
-    sampler : ``"geometry"`` (∝ cos^β θ, the paper's) or ``"uniform"`` (valid pixels, every
-        K-subset equally likely).
+    sampler : a name of :data:`SAMPLERS`, with options as in the NumPy path
+        (``"poisson-disk:weight=geometry"``, ``"geometry:beta=2"``): ``"geometry"`` (∝ cos^β θ,
+        the paper's), ``"uniform"`` (valid pixels, every K-subset equally likely),
+        ``"stratified"`` and ``"poisson-disk"`` (``weight=uniform|geometry``; ``min_distance``
+        for a fixed Poisson-disk radius). ``pick=max`` of the NumPy stratified sampler is not
+        offered.
     intrinsics : one :class:`~geosparse.Intrinsics`, a list of B, or a (B, 4) tensor
-        ``fx, fy, cx, cy``; needed by ``geometry``.
+        ``fx, fy, cx, cy``; needed by every geometry weighting.
     generator : :class:`torch.Generator` on the depth's device; same seed, same draws.
-    beta, window, min_points : options of ``geometry``: cos^β θ in window mode. The NumPy
-        path's radius mode and optional reliability terms (curvature, distance, edges,
-        semantic) are not offered here; use :class:`SparseDepthTransform` for those.
+    beta, window, min_points : cos^β θ in window mode, for the samplers weighting by
+        geometry (options of the same names in ``sampler`` take precedence). The NumPy path's
+        radius mode and optional reliability terms (curvature, distance, edges, semantic) are
+        not offered here; use :class:`SparseDepthTransform` for those.
 
     Returns
     -------
     :class:`BatchSample` on the device of ``depth`` (no autograd graph).
     """
-    if sampler not in SAMPLERS:
-        raise UnknownNameError(f"unknown batched sampler {sampler!r}; choose one of {', '.join(SAMPLERS)}")
+    name, options = parse_spec(sampler)
+    if name not in SAMPLERS:
+        raise UnknownNameError(f"unknown batched sampler {name!r}; choose one of {', '.join(SAMPLERS)}")
+    unknown = sorted(set(options) - _OPTIONS[name])
+    if unknown:
+        raise ConfigError(f"unknown options {unknown} for the batched sampler {name!r}; "
+                          f"it takes {sorted(_OPTIONS[name]) or 'none'}")
     if isinstance(k, bool) or int(k) != k or k <= 0:
         raise ConfigError(f"k must be a positive integer, got {k!r}")
+    weight = options.pop("weight", "geometry" if name == "geometry" else "uniform")
+    if weight not in _WEIGHTS:
+        raise ConfigError(f"weight must be one of {', '.join(_WEIGHTS)}, got {weight!r}")
+    min_distance = options.pop("min_distance", None)
+    if min_distance is not None:
+        min_distance = check_value(min_distance, MinDistance, "min_distance")
+    geometry = {"beta": beta, "window": window, "min_points": min_points, **options}
+    if weight == "uniform" and options:
+        raise ConfigError(f"options {sorted(options)} only apply with weight=geometry")
     depth = as_depth_batch(depth, allow_nonfinite=allow_nonfinite)
-    if sampler == "geometry":
+    if weight == "geometry":
         if intrinsics is None:
-            raise ConfigError("the geometry sampler needs camera intrinsics (intrinsics=...)")
-        weights = angle_score(estimate_normals(depth, intrinsics, window=window, min_points=min_points), beta)
+            raise ConfigError(f"the {name} sampler with geometry weights needs camera intrinsics (intrinsics=...)")
+        normals = estimate_normals(depth, intrinsics, window=geometry["window"], min_points=geometry["min_points"])
+        weights = angle_score(normals, geometry["beta"])
     else:
         weights = None
     draw_from = (depth > 0).float() if weights is None else weights
-    indices = weighted_without_replacement(draw_from.flatten(1), int(k), generator)
+    radius = None
+    if name == "stratified":
+        indices = stratified_draws(draw_from, int(k), generator)
+    elif name == "poisson-disk":
+        indices, radius = poisson_disk_draws(draw_from, int(k), generator, min_distance)
+    else:
+        indices = weighted_without_replacement(draw_from.flatten(1), int(k), generator)
     flat = depth.flatten(1)
     sparse = torch.zeros_like(flat).scatter_(1, indices, flat.gather(1, indices))
-    return BatchSample(sparse.view(depth.shape), indices, weights, sampler)
+    return BatchSample(sparse.view(depth.shape), indices, weights, sampler, radius)
