@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import stats
 
 import geosparse as gs
 from geosparse.errors import ConfigError, NotEnoughPixelsError
+from geosparse.evaluation.metrics import coverage_distance
 from geosparse.samplers.spatial import (
     cell_of,
     poisson_disk_radius_bound,
@@ -44,16 +46,21 @@ def wavy(height: int, width: int, seed: int, holes: float = 0.15):
 
 # ----------------------------------------------------------------------------- contracts
 @pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("parallel", [True, False])
 @pytest.mark.parametrize(
     "spec", ["stratified", "stratified:weight=geometry", "poisson-disk", "poisson-disk:weight=geometry"]
 )
-def test_contract_and_spacing(device, spec):
+def test_contract_and_spacing(device, parallel, spec):
     scenes = [wavy(40, 56, seed) for seed in range(3)]
     depth = torch.from_numpy(np.stack([d for d, _ in scenes])).to(device)
     intrinsics = [intr for _, intr in scenes]
     k = 60
-    drawn = gt.sample(depth, k, sampler=spec, intrinsics=intrinsics, generator=torch.Generator(device).manual_seed(2))
-    again = gt.sample(depth, k, sampler=spec, intrinsics=intrinsics, generator=torch.Generator(device).manual_seed(2))
+
+    def draw():
+        generator = torch.Generator(device).manual_seed(2)
+        return gt.sample(depth, k, sampler=spec, intrinsics=intrinsics, generator=generator, parallel=parallel)
+
+    drawn, again = draw(), draw()
     assert torch.equal(drawn.indices, again.indices)
     assert drawn.indices.shape == (3, k) and drawn.sampler == spec
     for b, (d, intr) in enumerate(scenes):
@@ -146,7 +153,7 @@ def test_poisson_disk_follows_the_relaxation_law(h, w, k):
     )
     law = {(flat, round(r2, 9)): p for (flat, r2), p in law.items()}
     batch = torch.from_numpy(weights).expand(4000, h, w)
-    indices, radius = spatial.poisson_disk_draws(batch, k, torch.Generator().manual_seed(5))
+    indices, radius = spatial.poisson_disk_draws(batch, k, torch.Generator().manual_seed(5), parallel=True)
     draws = [(tuple(sorted(row)), round(r * r, 9)) for row, r in zip(indices.tolist(), radius.tolist(), strict=True)]
     assert fit_p_value(draws, law) > 1e-3
 
@@ -170,11 +177,41 @@ def test_poisson_disk_at_a_fixed_distance_follows_dart_throwing():
     assert fit_p_value([tuple(f[:2].tolist()) for f in found], law) > 1e-3
 
 
+@pytest.mark.parametrize("weighted", [False, True])
+def test_rounds_and_kernel_draw_the_same_radii_and_spacing(weighted):
+    # The two ways of batched Poisson-disk sampling share one law: over 300 samples of a
+    # wavy frame with holes, the final radii and the coverage distances agree in
+    # distribution (means within 4 standard errors of their difference; the radius takes
+    # few values, so its law is also compared cell by cell).
+    depth, _ = wavy(36, 48, 7)
+    weights = torch.from_numpy(np.random.default_rng(3).random(depth.shape) ** 2 * (depth > 0) if weighted
+                               else (depth > 0).astype(np.float64))
+    batch = weights.expand(300, *depth.shape).contiguous()
+    by_rounds = spatial.poisson_disk_draws(batch, 40, torch.Generator().manual_seed(1), parallel=True)
+    by_kernel = spatial.poisson_disk_draws(batch, 40, torch.Generator().manual_seed(2), parallel=False)
+    valid = depth > 0
+
+    def summary(result):
+        indices, radius = result
+        coverage = [coverage_distance(valid, *np.divmod(row.numpy(), depth.shape[1])) for row in indices]
+        return radius.numpy(), np.array(coverage)
+
+    (r_a, c_a), (r_b, c_b) = summary(by_rounds), summary(by_kernel)
+    for a, b in ((r_a, r_b), (c_a, c_b)):
+        se = math.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size)
+        assert abs(a.mean() - b.mean()) < 4 * se + 1e-12
+    values = sorted(set(np.round(r_a**2, 9)) | set(np.round(r_b**2, 9)))
+    table = np.array([[np.sum(np.round(r**2, 9) == v) for v in values] for r in (r_a, r_b)])
+    table = table[:, table.sum(axis=0) >= 10]
+    if table.shape[1] > 1:
+        assert stats.chi2_contingency(table).pvalue > 1e-3
+
+
 def test_weighted_poisson_disk_prefers_reliable_pixels():
     h, w, k = 30, 60, 60
     weights = torch.from_numpy(np.random.default_rng(5).random((h, w)) ** 3 + 0.01)
-    weighted, _ = spatial.poisson_disk_draws(weights.expand(40, h, w), k, torch.Generator().manual_seed(1))
-    plain, _ = spatial.poisson_disk_draws(torch.ones(40, h, w), k, torch.Generator().manual_seed(1))
+    weighted, _ = spatial.poisson_disk_draws(weights.expand(40, h, w), k, torch.Generator().manual_seed(1), parallel=True)
+    plain, _ = spatial.poisson_disk_draws(torch.ones(40, h, w), k, torch.Generator().manual_seed(1), parallel=True)
     flat = weights.flatten()
     assert float(flat[weighted].mean()) > 1.8 * float(flat[plain].mean())
 
@@ -191,7 +228,8 @@ def test_weighted_stratified_draws_each_cell_by_reliability(k):
         tuple(sorted(pick)): math.prod(weights.flat[i] / weights.flat[m].sum() for i, m in zip(pick, members))
         for pick in itertools.product(*members)
     }
-    drawn = spatial.stratified_draws(torch.from_numpy(weights).expand(3000, 2, 3), k, torch.Generator().manual_seed(3))
+    drawn = spatial.stratified_draws(torch.from_numpy(weights).expand(3000, 2, 3), k, torch.Generator().manual_seed(3),
+                                     parallel=True)
     assert fit_p_value([tuple(sorted(row)) for row in drawn.tolist()], law) > 1e-3
 
 
@@ -202,7 +240,7 @@ def test_stratified_quotas_hand_over_from_empty_cells_at_random():
     row_edges, col_edges = stratified_grid((h, w), k)
     depth = torch.ones(2000, h, w)
     depth[:, row_edges[0] : row_edges[1], :] = 0
-    drawn = spatial.stratified_draws(depth, k, torch.Generator().manual_seed(4)).numpy()
+    drawn = spatial.stratified_draws(depth, k, torch.Generator().manual_seed(4), parallel=True).numpy()
     n_cells = (row_edges.size - 1) * (col_edges.size - 1)
     per_cell = np.stack([np.bincount(cell_of(*np.divmod(row, w), row_edges, col_edges), minlength=n_cells)
                          for row in drawn])

@@ -123,6 +123,7 @@ def sample(
     window: int = DEFAULT_NORMALS.window,
     min_points: int = DEFAULT_NORMALS.min_points,
     allow_nonfinite: bool = False,
+    parallel: bool | None = None,
 ) -> BatchSample:
     """Draw exactly K distinct pixels from every depth map of a batch.
 
@@ -145,6 +146,9 @@ def sample(
         geometry (options of the same names in ``sampler`` take precedence). The NumPy path's
         radius mode and optional reliability terms (curvature, distance, edges, semantic) are
         not offered here; use :class:`SparseDepthTransform` for those.
+    parallel : for ``stratified`` and ``poisson-disk``: tensor operations over the whole
+        batch (the default on CUDA), or the NumPy samplers' kernels sample by sample (the
+        default on CPU, where they are much faster); the same laws either way.
 
     Returns
     -------
@@ -179,9 +183,9 @@ def sample(
     draw_from = (depth > 0).float() if weights is None else weights
     radius = None
     if name == "stratified":
-        indices = stratified_draws(draw_from, int(k), generator)
+        indices = stratified_draws(draw_from, int(k), generator, parallel)
     elif name == "poisson-disk":
-        indices, radius = poisson_disk_draws(draw_from, int(k), generator, min_distance)
+        indices, radius = poisson_disk_draws(draw_from, int(k), generator, min_distance, parallel)
     else:
         indices = weighted_without_replacement(draw_from.flatten(1), int(k), generator)
     flat = depth.flatten(1)

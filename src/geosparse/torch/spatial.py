@@ -22,6 +22,10 @@ samplers of :mod:`geosparse.samplers.spatial`; the random streams differ.
   (accepted with a key below every live key), or when no live pixel is left, and then r
   shrinks by the NumPy rule (same start radius, same factors, same bound) for the next phase.
   So every sample's pixels are pairwise ≥ its final radius apart.
+
+On CPU both run, by default, the NumPy samplers' numba kernels sample by sample instead (the
+same laws; far faster there than rounds of tensor operations), seeded from the torch
+generator; ``parallel=True`` forces the tensor version anywhere.
 """
 
 from __future__ import annotations
@@ -35,9 +39,11 @@ from ..errors import NotEnoughPixelsError
 from ..samplers.spatial import (
     SHRINK_LEAST,
     SHRINK_MOST,
+    poisson_disk_indices,
     poisson_disk_radius_bound,
     poisson_disk_start_radius,
     stratified_grid,
+    stratified_indices,
 )
 
 __all__ = ["stratified_draws", "poisson_disk_draws", "allocate_quotas", "dart_throwing_by_keys"]
@@ -51,6 +57,16 @@ def _keys(weights: torch.Tensor, live: torch.Tensor, generator) -> torch.Tensor:
     exponential = torch.empty(weights.shape, dtype=torch.float64, device=weights.device)
     exponential.exponential_(generator=generator)
     return torch.where(live, exponential / weights.to(torch.float64), torch.inf)
+
+
+def _numpy_generators(batch: int, generator, device) -> list[np.random.Generator]:
+    """One NumPy generator per sample, seeded from the torch ``generator``."""
+    seeds = torch.randint(0, 2**62, (batch,), generator=generator, device=device).tolist()
+    return [np.random.default_rng(seed) for seed in seeds]
+
+
+def _use_rounds(parallel: bool | None, weights: torch.Tensor) -> bool:
+    return weights.device.type != "cpu" if parallel is None else bool(parallel)
 
 
 def _check_available(weights: torch.Tensor, k: int) -> torch.Tensor:
@@ -108,15 +124,21 @@ def _cell_layout(shape: tuple[int, int], k: int, device) -> tuple[torch.Tensor, 
     return torch.from_numpy(table).to(device), torch.from_numpy(cell).to(device)
 
 
-def stratified_draws(weights: torch.Tensor, k: int, generator=None) -> torch.Tensor:
+def stratified_draws(weights: torch.Tensor, k: int, generator=None, parallel: bool | None = None) -> torch.Tensor:
     """(B, K) int64 flat pixel indices: the stratified sampler for every sample of a batch.
 
     weights : (B, H, W) non-negative; a pixel is drawable where its weight is > 0. Inside a
     cell the draws are successive ∝ weight (equal weights: uniform). Every row needs ≥ K
     drawable pixels (else :class:`~geosparse.errors.NotEnoughPixelsError`). Random order.
+    parallel : tensor operations for the whole batch (default on CUDA), or False for the
+        NumPy kernel sample by sample (default on CPU).
     """
     batch, h, w = weights.shape
     _check_available(weights, k)
+    if not _use_rounds(parallel, weights):
+        rngs = _numpy_generators(batch, generator, weights.device)
+        rows = [stratified_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rngs[b]) for b in range(batch)]
+        return torch.from_numpy(np.stack(rows)).to(weights.device)
     table, cell = _cell_layout((h, w), k, weights.device)
     flat = weights.flatten(1)
     capacity = torch.zeros(batch, table.shape[0], dtype=torch.int64, device=weights.device)
@@ -241,7 +263,7 @@ def _stamp(live, nearest, b, y, x, r2, dy, dx, d2, side, height, width) -> None:
 
 
 def poisson_disk_draws(
-    weights: torch.Tensor, k: int, generator=None, min_distance: float | None = None
+    weights: torch.Tensor, k: int, generator=None, min_distance: float | None = None, parallel: bool | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, K) int64 flat pixel indices in acceptance order and (B,) float64 radii: the
     Poisson-disk sampler (relaxation dart throwing) for every sample of a batch.
@@ -250,10 +272,14 @@ def poisson_disk_draws(
     min_distance : fixed radius (pixels); a sample where fewer than K pixels fit raises
         :class:`~geosparse.errors.NotEnoughPixelsError`. None: the radius of the NumPy
         sampler's relaxation, which always reaches K.
+    parallel : rounds of tensor operations for the whole batch (default on CUDA), or False
+        for the NumPy kernel sample by sample (default on CPU).
     All pixels of a sample are pairwise ≥ its radius apart.
     """
     batch, h, w = weights.shape
     available = _check_available(weights, k).tolist()
+    if not _use_rounds(parallel, weights):
+        return _poisson_disk_by_kernel(weights, k, generator, min_distance)
     flat = weights.flatten(1)
     positive = flat > 0
     if min_distance is None:
@@ -294,6 +320,22 @@ def poisson_disk_draws(
     if k == 1 and min_distance is None:
         radii = torch.full((batch,), math.hypot(h, w), dtype=torch.float64)
     return indices, radii.to(weights.device)
+
+
+def _poisson_disk_by_kernel(weights, k, generator, min_distance):
+    rngs = _numpy_generators(weights.shape[0], generator, weights.device)
+    rows, radii = [], []
+    for b, rng in enumerate(rngs):
+        flat, radius = poisson_disk_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rng, min_distance)
+        if flat.size < k:
+            raise NotEnoughPixelsError(
+                f"only {flat.size} of k={k} pixels of sample {b} fit at min_distance={min_distance:g} px; "
+                "lower min_distance or leave it out"
+            )
+        rows.append(flat)
+        radii.append(radius)
+    return (torch.from_numpy(np.stack(rows)).to(weights.device),
+            torch.tensor(radii, dtype=torch.float64, device=weights.device))
 
 
 def _next_radius2(r2: float, floor2: float, count: int, k: int, nearest: torch.Tensor, positive: torch.Tensor) -> float:
