@@ -1,25 +1,40 @@
-"""Time per VGA frame of every registered sampler, against uniform and geometry in the same run.
+"""Time per VGA frame of every registered sampler, against its old implementation, uniform and
+geometry in the same run.
 
-Uses the real frames of ``../shared/data/rgbd`` (METHOD §8). Normals are estimated once per
-frame and shared, so the times are those of the sampler itself; the normal estimation is
-timed on its own line. Also prints each sampler's coverage distance (mean pixel distance from a
-valid pixel to the nearest sample) and the smallest distance between two samples.
+Uses the real frames of ``../shared/data/rgbd`` (METHOD §8), at one numba thread by default
+(the samplers' kernels are serial; the normals are not). For every sampler it prints the
+median and the minimum over ``--repeats`` runs of
 
-    python benchmarks/bench_samplers_extra.py [--data DIR] [--repeats 5] [--k 100 500]
+- the sampler with the frame's normals given (``normals=``), and
+- the sampler end to end (normals estimated inside, as ``geosparse sample`` does),
+
+the ratios of the median to ``uniform`` and to ``geometry``, and for the samplers rewritten on
+the weighted urn the ratio old / new against their implementations before it
+(``legacy_samplers.py``: ``stratified-old``, ``poisson-disk-old``, and the key-per-pixel
+weighted draw). Also each sampler's coverage distance (mean pixel distance from a valid pixel
+to the nearest sample) and the smallest distance between two samples, and the load average
+before and after: the machine is shared, so medians move with the load and minima less.
+
+    python benchmarks/bench_samplers_extra.py [--data DIR] [--repeats 30] [--k 100 500] [--threads 1]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import time
 from pathlib import Path
 
+import legacy_samplers
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
-from geosparse import Intrinsics, estimate_normals, sample
+from geosparse import Intrinsics, estimate_normals, reliability, sample
 from geosparse.evaluation.metrics import coverage_distance
 from geosparse.io import load_depth, load_rgb
+from geosparse.samplers.draws import weighted_without_replacement
 
 FRAMES = {  # folder: (colour file, depth units per metre, intrinsics preset) — METHOD §8
     "nyu_raw": ("color.png", 1000.0, "nyu-depth"),
@@ -39,15 +54,27 @@ SAMPLERS = [
     "mixture:lam=0.5",
     "geometry:curvature=2,distance=kinect,edges=3",
 ]
+#: new spec → the old implementation's spec (legacy_samplers.py)
+OLD = {
+    "stratified": "stratified-old",
+    "stratified:weight=geometry": "stratified-old:weight=geometry",
+    "stratified:weight=geometry,pick=max": "stratified-old:weight=geometry,pick=max",
+    "poisson-disk": "poisson-disk-old",
+    "poisson-disk:weight=geometry": "poisson-disk-old:weight=geometry",
+}
+#: the paper's sampler and the recommended one
+PAPER, RECOMMENDED = "geometry", "poisson-disk:weight=geometry"
 
 
-def best_time(fn, repeats: int) -> float:
-    times = []
+def times(fn, repeats: int) -> tuple[float, float]:
+    """(median, minimum) seconds of ``fn`` over ``repeats`` calls after one warm-up call."""
+    fn()
+    runs = []
     for _ in range(repeats):
         start = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        runs.append(time.perf_counter() - start)
+    return statistics.median(runs), min(runs)
 
 
 def min_pair_distance(rows, cols) -> float:
@@ -56,37 +83,51 @@ def min_pair_distance(rows, cols) -> float:
     return float(distance[:, 1].min())
 
 
+def ms(pair: tuple[float, float]) -> str:
+    return f"{pair[0] * 1e3:7.2f} {pair[1] * 1e3:7.2f}"
+
+
 def bench_frame(depth, rgb, intr, ks, repeats: int) -> None:
-    """Print the table of one frame."""
+    """Print the tables of one frame."""
     normals = estimate_normals(depth, intr)
-    t_normals = best_time(lambda: estimate_normals(depth, intr), repeats)
+    t_normals = times(lambda: estimate_normals(depth, intr), repeats)
     valid = depth > 0
-    print(
-        f"{depth.shape[1]}x{depth.shape[0]}, {int(valid.sum())} valid pixels; "
-        f"normal estimation {t_normals * 1e3:.1f} ms (not included below)"
-    )
+    print(f"{depth.shape[1]}x{depth.shape[0]}, {int(valid.sum())} valid pixels; "
+          f"normal estimation median {t_normals[0] * 1e3:.1f} ms, min {t_normals[1] * 1e3:.1f} ms")
+    score = reliability(normals)
+    rng = np.random.default_rng(0)
+    for k in ks:
+        new = times(lambda k=k: weighted_without_replacement(score, k, rng), repeats)
+        old = times(lambda k=k: legacy_samplers.weighted_without_replacement(score, k, rng), repeats)
+        print(f"  K={k}: weighted draw from {int((score > 0).sum())} weights (normals given): "
+              f"urn {ms(new)} ms, key per pixel {ms(old)} ms (median, min); old / new {old[0] / new[0]:.1f}x")
     for k in ks:
         print(f"  K={k}")
-        print(
-            f"    {'sampler':44s} {'ms':>8s} {'/uniform':>9s} {'/geometry':>9s} {'coverage px':>11s} "
-            f"{'min pair px':>11s}"
-        )
-        rows = []
-        for spec in SAMPLERS:
+        print(f"    {'sampler':44s} {'given: med':>10s} {'min':>7s} {'end to end':>11s} {'min':>7s} "
+              f"{'/uniform':>8s} {'/geometry':>9s} {'old/new':>8s} {'coverage':>8s} {'min pair':>8s}")
+        rows = {}
+        for spec in SAMPLERS + [OLD[s] for s in SAMPLERS if s in OLD]:
 
-            def draw(spec=spec, k=k, seed=0):
-                return sample(depth, k, sampler=spec, intrinsics=intr, rgb=rgb, normals=normals, seed=seed)
+            def draw(spec=spec, k=k, seed=0, given=True):
+                return sample(depth, k, sampler=spec, intrinsics=intr, rgb=rgb,
+                              normals=normals if given else None, seed=seed)
 
             results = [draw(seed=s) for s in range(5)]
             coverage = np.mean([coverage_distance(valid, r.rows, r.cols) for r in results])
             spread = np.mean([min_pair_distance(r.rows, r.cols) for r in results])
-            rows.append((spec, best_time(draw, repeats), coverage, spread))
-        times = {spec: t for spec, t, _, _ in rows}
-        for spec, t, coverage, spread in rows:
-            print(
-                f"    {spec:44s} {t * 1e3:8.1f} {t / times['uniform']:9.1f} "
-                f"{t / times['geometry']:9.2f} {coverage:11.2f} {spread:11.2f}"
-            )
+            rows[spec] = (times(draw, repeats), times(lambda d=draw: d(given=False), repeats), coverage, spread)
+        for spec in SAMPLERS:
+            given, whole, coverage, spread = rows[spec]
+            old = f"{rows[OLD[spec]][0][0] / given[0]:7.1f}x" if spec in OLD else f"{'':8s}"
+            print(f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
+                  f"{given[0] / rows['geometry'][0][0]:9.2f} {old} {coverage:8.2f} {spread:8.2f}")
+        for spec in OLD.values():
+            given, whole, coverage, spread = rows[spec]
+            print(f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
+                  f"{given[0] / rows['geometry'][0][0]:9.2f} {'':8s} {coverage:8.2f} {spread:8.2f}")
+        paper, recommended = rows[PAPER][1], rows[RECOMMENDED][1]
+        print(f"    end to end, recommended / paper's geometry: median {recommended[0] / paper[0]:.2f}, "
+              f"min {recommended[1] / paper[1]:.2f}")
 
 
 def main() -> None:
@@ -95,12 +136,16 @@ def main() -> None:
     )
     default_data = Path(__file__).resolve().parents[1].parent / "shared" / "data"
     parser.add_argument("--data", type=Path, default=default_data)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--k", type=int, nargs="+", default=[100, 500])
+    parser.add_argument("--threads", type=int, default=1, help="numba threads (the normals use them)")
     args = parser.parse_args()
-    sample(
-        np.ones((8, 8), dtype=np.float32), 4, sampler="poisson-disk", seed=0
-    )  # numba compiles here, untimed
+    numba.set_num_threads(args.threads)
+    for spec in ("poisson-disk", "poisson-disk-old", "stratified", "geometry"):  # numba compiles here, untimed
+        sample(np.ones((8, 8), dtype=np.float32), 4, sampler=spec, intrinsics=Intrinsics(8, 8, 4, 4), seed=0)
+    load = os.getloadavg()
+    print(f"numba threads {numba.get_num_threads()}; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} "
+          f"on {os.cpu_count()} CPUs; times in ms, median and minimum of {args.repeats} runs")
     for folder, (colour, scale, preset) in FRAMES.items():
         root = args.data / "rgbd" / folder
         if not root.is_dir():
@@ -114,6 +159,8 @@ def main() -> None:
             args.k,
             args.repeats,
         )
+    load = os.getloadavg()
+    print(f"\nload average at the end {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
 
 
 if __name__ == "__main__":
