@@ -14,8 +14,9 @@ samplers of :mod:`geosparse.samplers.spatial`; the random streams differ.
   from all accepted ones; that is dart throwing in the order of fresh keys E / w, whose
   accepted set is the lexicographically first maximal r-separated set in key order. Here it is
   built in parallel rounds: on a grid of cells of side ⌊r/√2⌋ (two pixels of a cell are closer
-  than r), a cell's live pixel of least key is accepted when its key is below the least live
-  key of every cell within reach r; it is then a local minimum among the live pixels, so it
+  than r), a cell's live pixel of least key is accepted when its key is the least of all cells
+  within reach r (a max-pool of the negated keys; on equal keys only the first cell); it is
+  then a local minimum among the live pixels, so it
   belongs to that maximal set, and the global least key is always accepted. Accepted pixels
   take out every live pixel closer than r. The phase's accepted pixels in key order are the
   NumPy kernel's acceptance order; a phase stops as soon as the pixels still needed are known
@@ -30,6 +31,7 @@ generator; ``parallel=True`` forces the tensor version anywhere.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -39,6 +41,7 @@ from ..errors import NotEnoughPixelsError
 from ..samplers.spatial import (
     SHRINK_LEAST,
     SHRINK_MOST,
+    cell_of,
     poisson_disk_indices,
     poisson_disk_radius_bound,
     poisson_disk_start_radius,
@@ -105,22 +108,18 @@ def allocate_quotas(capacity: torch.Tensor, k: int, generator=None) -> torch.Ten
     return quota
 
 
-def _cell_layout(shape: tuple[int, int], k: int, device) -> tuple[torch.Tensor, torch.Tensor]:
+@functools.lru_cache(maxsize=16)
+def _cell_layout(shape: tuple[int, int], k: int, device: str) -> tuple[torch.Tensor, torch.Tensor]:
     """(C, S) flat pixel indices of every cell of the stratified grid (S: the largest cell),
     padded with H·W, and (H·W,) the cell of every pixel."""
     h, w = shape
     row_edges, col_edges = stratified_grid(shape, k)
-    members = []
-    for i in range(row_edges.size - 1):
-        for j in range(col_edges.size - 1):
-            rows, cols = np.mgrid[row_edges[i] : row_edges[i + 1], col_edges[j] : col_edges[j + 1]]
-            members.append((rows * w + cols).ravel())
-    size = max(m.size for m in members)
-    table = np.full((len(members), size), h * w, dtype=np.int64)
-    cell = np.empty(h * w, dtype=np.int64)
-    for c, m in enumerate(members):
-        table[c, : m.size] = m
-        cell[m] = c
+    cell = cell_of(*np.divmod(np.arange(h * w), w), row_edges, col_edges)
+    order = np.argsort(cell, kind="stable")
+    counts = np.bincount(cell, minlength=(row_edges.size - 1) * (col_edges.size - 1))
+    position = np.arange(h * w) - np.repeat(np.cumsum(counts) - counts, counts)
+    table = np.full((counts.size, counts.max()), h * w, dtype=np.int64)
+    table[cell[order], position] = order
     return torch.from_numpy(table).to(device), torch.from_numpy(cell).to(device)
 
 
@@ -139,7 +138,7 @@ def stratified_draws(weights: torch.Tensor, k: int, generator=None, parallel: bo
         rngs = _numpy_generators(batch, generator, weights.device)
         rows = [stratified_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rngs[b]) for b in range(batch)]
         return torch.from_numpy(np.stack(rows)).to(weights.device)
-    table, cell = _cell_layout((h, w), k, weights.device)
+    table, cell = _cell_layout((h, w), k, str(weights.device))
     flat = weights.flatten(1)
     capacity = torch.zeros(batch, table.shape[0], dtype=torch.int64, device=weights.device)
     capacity.scatter_add_(1, cell.expand(batch, -1), (flat > 0).to(torch.int64))
@@ -208,21 +207,18 @@ def dart_throwing_by_keys(
     cell_rows = torch.arange(cells_h, device=device)[:, None, None] * side + slot // side
     cell_cols = torch.arange(cells_w, device=device)[None, :, None] * side + slot % side
     dy, dx, d2 = _disk_offsets(float(radii.max()), device)
+    own = torch.arange(cells_h * cells_w, device=device).view(cells_h, cells_w)
     rounds_b, rounds_key, rounds_pixel = [], [], []
     counts = torch.zeros(batch, dtype=torch.int64, device=device)
     active = torch.ones(batch, dtype=torch.bool, device=device)
     jammed = torch.zeros(batch, dtype=torch.bool, device=device)
     while bool(active.any()):
         least, where = live.min(dim=3)  # (B, Hc, Wc)
-        around = torch.nn.functional.pad(least, (reach, reach, reach, reach), value=torch.inf)
-        rival = torch.full_like(least, torch.inf)
-        for oy in range(-reach, reach + 1):
-            for ox in range(-reach, reach + 1):
-                if oy or ox:
-                    rival = torch.minimum(
-                        rival, around[:, reach + oy : reach + oy + cells_h, reach + ox : reach + ox + cells_w]
-                    )
-        accept = (least < rival) & torch.isfinite(least) & active[:, None, None]
+        # the least key within reach, and the first cell holding it (so equal keys never both pass)
+        _, first = torch.nn.functional.max_pool2d(
+            -least[:, None], 2 * reach + 1, stride=1, padding=reach, return_indices=True
+        )
+        accept = (first[:, 0] == own) & torch.isfinite(least) & active[:, None, None]
         b, ci, cj = accept.nonzero(as_tuple=True)
         s = where[b, ci, cj]
         y, x = cell_rows[ci, 0, s], cell_cols[0, cj, s]
