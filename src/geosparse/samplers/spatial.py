@@ -275,9 +275,9 @@ def _cover(state, nearest, i, r2, width) -> int:
     """Take out of the urn every pixel closer than √r2 to pixel ``i`` (``i`` included) and
     lower their ``nearest`` squared distances to it; returns how many were in the urn.
 
-    The urn's sums lose the weights taken out by subtraction (:func:`urn.take_out_run`'s
-    rule), written out here row segment by row segment: one call per row costs more than
-    the work."""
+    The urn's block and group sums lose the weights taken out by subtraction, row segment by
+    row segment (recomputing the blocks, or calling a function per row, costs more than the
+    work)."""
     live, block_sum, group_sum = state
     height = nearest.size // width
     y, x = i // width, i % width

@@ -11,8 +11,9 @@ draw reads ≈ 75 group sums, ≤ 64 block sums and ≤ 64 weights, instead of o
 weight.
 
 Taking one index out (:func:`take_out`) zeroes it and recomputes the sums of its block and
-group from ``live``; taking out a run of indices (:func:`take_out_run`, for many at a time)
-subtracts their weights instead, which can leave an emptied block a few ulps away from 0. The
+group from ``live``. A kernel that takes many indices out at a time (the Poisson-disk cover)
+may instead zero them and subtract their weights from the sums, which can leave an emptied
+block a few ulps away from 0. The
 sums are float64 (the weights may be float32) and may be vectorised, so their order of
 additions differs from a draw's running sum. Either way rounding can make a draw miss every
 index (probability ~1e-16 a draw): :func:`draw` then returns :data:`MISSED`, and the caller
@@ -27,7 +28,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["BLOCK", "GROUP", "MISSED", "EMPTY", "new_urn", "fill", "draw", "take_out", "take_out_run"]
+__all__ = ["BLOCK", "GROUP", "MISSED", "EMPTY", "new_urn", "fill", "draw", "take_out"]
 
 #: Indices per block and blocks per group: 64 × 64 = 4096 indices a group, ≈ 75 groups at VGA.
 BLOCK = 64
@@ -138,24 +139,3 @@ def take_out(urn, i: int) -> None:
     refresh_blocks(urn, i // BLOCK, i // BLOCK)
     refresh_groups(urn, i // (BLOCK * GROUP), i // (BLOCK * GROUP))
 
-
-@numba.njit(cache=True, fastmath=_SUMS)
-def take_out_run(urn, first: int, last: int) -> int:
-    """Take the indices ``first..last`` (inclusive) out of the urn; returns how many of them
-    were in it."""
-    live, block_sum, group_sum = urn
-    count = 0
-    start = first
-    while start <= last:
-        b = start // BLOCK
-        stop = min(last, (b + 1) * BLOCK - 1)
-        removed = 0.0
-        for i in range(start, stop + 1):
-            w = live[i]
-            removed += np.float64(w)
-            count += w > 0
-            live[i] = 0
-        block_sum[b] -= removed
-        group_sum[b // GROUP] -= removed
-        start = stop + 1
-    return count
