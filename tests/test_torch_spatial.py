@@ -57,7 +57,7 @@ def test_contract_and_spacing(device, parallel, spec):
     k = 60
 
     def draw():
-        generator = torch.Generator(device).manual_seed(2)
+        generator = torch.Generator(device=device).manual_seed(2)
         return gt.sample(depth, k, sampler=spec, intrinsics=intrinsics, generator=generator, parallel=parallel)
 
     drawn, again = draw(), draw()

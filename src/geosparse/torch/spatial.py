@@ -289,13 +289,11 @@ def poisson_disk_draws(
     todo = list(range(batch))
     while todo:
         index = torch.tensor(todo, device=weights.device)
-        live = positive[index] & (nearest[index] >= torch.tensor([r2[i] for i in todo], device=weights.device)[:, None])
-        needed = torch.tensor([k - sum(a.numel() for a in accepted[i]) for i in todo], device=weights.device)
+        radius2 = torch.tensor([r2[i] for i in todo], dtype=torch.float64, device=weights.device)
         part_nearest = nearest[index]
-        found, jammed = dart_throwing_by_keys(
-            _keys(flat[index], live, generator), w,
-            torch.tensor([r2[i] for i in todo], dtype=torch.float64, device=weights.device), needed, part_nearest,
-        )
+        live = positive[index] & (part_nearest >= radius2[:, None])
+        needed = torch.tensor([k - sum(a.numel() for a in accepted[i]) for i in todo], device=weights.device)
+        found, jammed = dart_throwing_by_keys(_keys(flat[index], live, generator), w, radius2, needed, part_nearest)
         nearest[index] = part_nearest
         next_todo = []
         for row, sample in enumerate(todo):
