@@ -1,7 +1,7 @@
 """Random orders of indices: successive weighted draws without replacement, and uniform draws.
 
-Every weighted sampler draws ∝ weight through the urn of :mod:`.urn` (these functions, or its
-kernels directly), so the law of METHOD §2 step 5 is written once: index i comes first with
+Every weighted sampler draws ∝ weight through :func:`.urn.successive_draws` (these functions
+wrap it; the stratified cells and the Poisson-disk cover call the urn from their kernels), so the law of METHOD §2 step 5 is written once: index i comes first with
 probability w_i / Σ w, and each later position takes one of the indices not yet drawn with
 probability ∝ its weight. Indices of weight 0 are never drawn.
 
@@ -15,32 +15,12 @@ draws in every sampler that uses them.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from ..errors import NotEnoughPixelsError
 from . import urn
 
 __all__ = ["weighted_order", "weighted_without_replacement", "uniform_without_replacement"]
-
-
-@numba.njit(cache=True)
-def _successive_draws(weights, k, rng):
-    """Up to ``k`` successive draws ∝ the flat ``weights``, in draw order (all of positive
-    weight for k < 0); fewer only when fewer weights are positive."""
-    state = urn.new_urn(weights)
-    drawn = np.empty(weights.size if k < 0 else k, dtype=np.int64)
-    count = 0
-    while count < drawn.size:
-        i = urn.draw(state, rng.random())
-        if i == urn.EMPTY:
-            break
-        if i == urn.MISSED:  # rounding: draw again with a new uniform
-            continue
-        drawn[count] = i
-        count += 1
-        urn.take_out(state, i)
-    return drawn[:count]
 
 
 def _flat_weights(weights) -> np.ndarray:
@@ -64,7 +44,7 @@ def weighted_order(weights, rng: np.random.Generator) -> np.ndarray:
     probability w_i / Σ w, and given positions 0..j−1, position j holds each remaining i with
     probability w_i / (Σ of the remaining weights). O(N + M·N^⅓).
     """
-    return _successive_draws(_flat_weights(weights), -1, rng)
+    return urn.successive_draws(_flat_weights(weights), -1, rng)
 
 
 def weighted_without_replacement(weights, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -74,7 +54,7 @@ def weighted_without_replacement(weights, k: int, rng: np.random.Generator) -> n
     weights : (N,) non-negative finite weights, at least ``k`` of them positive.
     Raises :class:`~geosparse.errors.NotEnoughPixelsError` when fewer than k are positive.
     """
-    drawn = _successive_draws(_flat_weights(weights), int(k), rng)
+    drawn = urn.successive_draws(_flat_weights(weights), int(k), rng)
     if drawn.size < k:
         raise NotEnoughPixelsError(f"asked for {k} draws but only {drawn.size} weights are positive")
     return drawn

@@ -173,27 +173,6 @@ def _cell_capacity(weights, row_edges, col_edges):
 
 
 @numba.njit(cache=True)
-def _draw_in_cell(weights, taken, rows, cols, rng) -> int:
-    """One successive draw ∝ weight among the untaken positive pixels of the cell (flat index)."""
-    width = weights.shape[1]
-    total = 0.0
-    for y in range(rows[0], rows[1]):
-        for x in range(cols[0], cols[1]):
-            if weights[y, x] > 0 and not taken[y, x]:
-                total += weights[y, x]
-    while True:
-        target = rng.random() * total
-        below = 0.0
-        for y in range(rows[0], rows[1]):
-            for x in range(cols[0], cols[1]):
-                if weights[y, x] > 0 and not taken[y, x]:
-                    below += weights[y, x]
-                    if target < below:
-                        return y * width + x
-        # rounding missed (u · total rounded up to total): draw again
-
-
-@numba.njit(cache=True)
 def _best_in_cell(weights, taken, rows, cols, rng) -> int:
     """The untaken positive pixel of the cell with the largest weight, ties uniformly at random
     (the j-th tied pixel in raster order replaces the pick with probability 1/j)."""
@@ -215,21 +194,29 @@ def _best_in_cell(weights, taken, rows, cols, rng) -> int:
 
 @numba.njit(cache=True)
 def _draw_in_cells(weights, row_edges, col_edges, quota, pick_max, rng):
-    """(Σ quota,) int64 flat indices: ``quota[c]`` pixels of every cell c, cell by cell."""
+    """(Σ quota,) int64 flat indices: ``quota[c]`` pixels of every cell c, cell by cell, by
+    successive draws ∝ weight over the cell's pixels in raster order (or its best pixels)."""
+    width = weights.shape[1]
     taken = np.zeros(weights.shape, dtype=np.bool_)
     chosen = np.empty(quota.sum(), dtype=np.int64)
     n_cols = col_edges.size - 1
     count = 0
     for c in range(quota.size):
+        if quota[c] == 0:
+            continue
         rows = row_edges[c // n_cols : c // n_cols + 2]
         cols = col_edges[c % n_cols : c % n_cols + 2]
-        for _ in range(quota[c]):
-            if pick_max:
+        if pick_max:
+            for _ in range(quota[c]):
                 flat = _best_in_cell(weights, taken, rows, cols, rng)
-            else:
-                flat = _draw_in_cell(weights, taken, rows, cols, rng)
-            taken[flat // weights.shape[1], flat % weights.shape[1]] = True
-            chosen[count] = flat
+                taken[flat // width, flat % width] = True
+                chosen[count] = flat
+                count += 1
+            continue
+        cell_width = cols[1] - cols[0]
+        cell = weights[rows[0] : rows[1], cols[0] : cols[1]].copy().ravel()
+        for local in urn.successive_draws(cell, quota[c], rng):
+            chosen[count] = (rows[0] + local // cell_width) * width + cols[0] + local % cell_width
             count += 1
     return chosen
 

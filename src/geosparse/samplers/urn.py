@@ -28,7 +28,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["BLOCK", "GROUP", "MISSED", "EMPTY", "new_urn", "fill", "draw", "take_out"]
+__all__ = ["BLOCK", "GROUP", "MISSED", "EMPTY", "new_urn", "fill", "draw", "take_out", "successive_draws"]
 
 #: Indices per block and blocks per group: 64 × 64 = 4096 indices a group, ≈ 75 groups at VGA.
 BLOCK = 64
@@ -139,3 +139,24 @@ def take_out(urn, i: int) -> None:
     refresh_blocks(urn, i // BLOCK, i // BLOCK)
     refresh_groups(urn, i // (BLOCK * GROUP), i // (BLOCK * GROUP))
 
+
+
+@numba.njit(cache=True)
+def successive_draws(weights, k: int, rng):
+    """Up to ``k`` successive draws ∝ the flat ``weights`` without replacement, in draw order
+    (all of positive weight for k < 0), one ``rng.random()`` a draw; fewer only when fewer
+    weights are positive. The one weighted draw of the package: every sampler that draws ∝
+    weight calls this or, for the Poisson-disk cover, :func:`draw` and :func:`take_out`."""
+    state = new_urn(weights)
+    drawn = np.empty(weights.size if k < 0 else k, dtype=np.int64)
+    count = 0
+    while count < drawn.size:
+        i = draw(state, rng.random())
+        if i == EMPTY:
+            break
+        if i == MISSED:  # rounding: draw again with a new uniform
+            continue
+        drawn[count] = i
+        count += 1
+        take_out(state, i)
+    return drawn[:count]
