@@ -19,7 +19,6 @@ from __future__ import annotations
 from typing import Annotated, Unpack
 
 import numpy as np
-from scipy import ndimage
 
 from ..errors import ConfigError, NotEnoughPixelsError
 from ..options import Range, check_value
@@ -53,6 +52,8 @@ def grey_gradient_magnitude(rgb: np.ndarray, blur: float = 1.0) -> np.ndarray:
     rgb : (H, W, 3) uint8. blur : σ in pixels of the Gaussian applied to the BT.601 grey
     image (0 = no blur). Units: grey levels per pixel (×8, the Sobel kernel's gain).
     """
+    from scipy import ndimage  # here: `sample` with any other sampler need not load SciPy (≈ 0.3 s)
+
     blur = check_value(blur, Sigma, "blur")
     grey = np.asarray(rgb, dtype=np.float64) @ LUMA
     if blur > 0:
