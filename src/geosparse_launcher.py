@@ -23,10 +23,11 @@ def main() -> int:
 
     signal.signal(signal.SIGINT, on_interrupt)
     try:
-        from geosparse import cli
+        cli = importlib.import_module("geosparse.cli")
 
-        for name in cli.COMMAND_MODULES:  # the rest of the start-up time: matplotlib, Pillow, ...
-            importlib.import_module(f"{cli.__name__}.{name}")
+        command = cli.command_of(sys.argv[1:])
+        if command is not None:  # the rest of the start-up time: what the command needs
+            cli.command_module(command)
         if interrupted:  # an extension swallowed the KeyboardInterrupt while it loaded
             raise KeyboardInterrupt
         return cli.main()  # handles its own interrupts once it runs

@@ -237,12 +237,12 @@ def test_08_several_outputs_are_written_together_or_not_at_all(frame, unwritable
 
 
 def test_08_a_write_that_fails_late_leaves_no_output(frame, capsys, monkeypatch):
-    import geosparse.cli.sample as sample_command
+    import geosparse.viz as viz  # `sample` imports its picture writers from here when it writes one
 
     def disk_full(path, *args, **kwargs):
         raise OSError(28, "No space left on device", str(path))
 
-    monkeypatch.setattr(sample_command, "save_preview_png", disk_full)
+    monkeypatch.setattr(viz, "save_preview_png", disk_full)
     refused(capsys, frame, "sample", "--depth", frame / "m.npy", *INTR, "-k", 5, "--out", frame / "s.npy",
             "--preview", frame / "p.png", match="cannot write --preview")
 
@@ -413,7 +413,7 @@ def test_15_ctrl_c_while_the_package_loads(capsys, monkeypatch, as_import_error)
 def test_15_ctrl_c_while_the_commands_load(capsys, monkeypatch):
     import geosparse.cli as cli_module
 
-    def interrupted():
+    def interrupted(argv=None):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli_module, "build_parser", interrupted)

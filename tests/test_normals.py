@@ -212,17 +212,37 @@ def invariants_of(c):
 @pytest.mark.parametrize("eigenvalues", [(1.0, 1.0, 1.0), (0.0, 1.0, 2.0), (1.0, 1.0, 2.0), (1e-6, 0.3, 0.3),
                                          (0.2, 0.5, 0.9), (1e-12, 1e-3, 1.0)])
 def test_smallest_eigenvalue_of_special_and_rotated_matrices(eigenvalues):
-    # repeated and zero eigenvalues are where the closed-form cubic needs its guards
-    from geosparse.normals import _smallest_root, _smallest_root_trigonometric
+    # repeated and zero eigenvalues are where the cubic's solvers need their guards: the
+    # kernel's float32 Halley steps with a float64 Newton polish (the trigonometric root
+    # where they have not converged), and the trigonometric root alone
+    from geosparse.normals import (
+        _ROOT_STEPS,
+        _ROOT_TOLERANCE,
+        _halley_step,
+        _newton_polish,
+        _trigonometric_root,
+    )
+
+    def iterated_root(c2, det):
+        lam, step = np.float32(0.0), np.float32(0.0)
+        for _ in range(_ROOT_STEPS):
+            step = _halley_step(lam, np.float32(c2), np.float32(det))
+            lam = np.float32(lam - step)
+        if not det > 0.0:
+            return 0.0
+        if -step > _ROOT_TOLERANCE:
+            return _trigonometric_root(c2, det)
+        return _newton_polish(np.float64(lam), c2, det)
 
     q, _ = np.linalg.qr(np.random.default_rng(1).standard_normal((3, 3)))
     for rotation in (np.eye(3), q):
         c = rotation @ np.diag(eigenvalues) @ rotation.T
-        trace, c2, det = invariants_of(c)
+        scale = np.trace(c)
+        _, c2, det = invariants_of(c / scale)
         if eigenvalues[0] == 0.0 and rotation is not q:
             det = 0.0  # exactly singular, as a rank-2 neighbourhood gives
-        for root in (_smallest_root(trace, c2, det), _smallest_root_trigonometric(trace, c2, det)):
-            assert np.isfinite(root) and abs(root - eigenvalues[0]) < 1e-7 * max(eigenvalues)
+        for root in (iterated_root(c2, det), _trigonometric_root(c2, det)):
+            assert np.isfinite(root) and abs(root * scale - eigenvalues[0]) < 1e-7 * max(eigenvalues)
 
 
 def test_radius_mode_returns_the_documented_types():

@@ -44,7 +44,6 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from scipy import ndimage
 
 from .errors import ConfigError, ShapeMismatchError
 from .normals import SurfaceNormals
@@ -154,6 +153,8 @@ def discontinuity_factor(depth: np.ndarray, width: float, threshold: float = 0.0
     edges = depth_edges(depth, threshold)
     if not edges.any():
         return np.ones(np.shape(depth), dtype=np.float32)
+    from scipy import ndimage  # here, so that the reliability score alone does not load SciPy
+
     distance = ndimage.distance_transform_edt(~edges)
     return (1.0 - np.exp(-(distance**2) / (2.0 * float(width) ** 2))).astype(np.float32)
 

@@ -1,13 +1,13 @@
 """The ``geosparse`` command line: a thin layer over the library.
 
-Each sub-command lives in its own module with ``add_parser(subparsers)``; errors from the
+Each sub-command lives in its own module with ``add_parser(subparsers, summary)``; only the
+module of the command being run is imported (with what it needs: plotting, completion
+backends, the evaluation harness, ...), the others are listed by name and summary, so that
+``geosparse --help`` and the light commands start without loading them. Errors from the
 library (:class:`~geosparse.errors.GeosparseError`) become one ``error:`` line on stderr and
 exit code 2, and warnings one ``warning:`` line each. A fix the library names by its parameter
 (a :class:`~geosparse.errors.Remedy`, ``pass allow_fewer=True``) is respelled with the flag of
-the command (``pass --allow-fewer``). Ctrl-C ends with one line and exit code 130. A
-sub-command imports the library parts it runs (the evaluation harness, the demo) when it runs,
-not with the parser, so that ``geosparse --help`` and the light commands start without loading
-them.
+the command (``pass --allow-fewer``). Ctrl-C ends with one line and exit code 130.
 """
 
 from __future__ import annotations
@@ -20,8 +20,16 @@ import warnings
 from .. import __version__
 from ..errors import GeosparseError
 
-#: Modules of ``geosparse.cli`` that provide a sub-command, in help order.
-COMMAND_MODULES = ["sample", "reliability", "evaluate", "sample_dataset", "complete", "demo"]
+#: The sub-commands in help order and their summaries; each is the module of ``geosparse.cli``
+#: named like it (``sample-dataset``: ``sample_dataset``).
+COMMANDS = {
+    "sample": "draw K sparse depth pixels from a depth map",
+    "reliability": "write the reliability map cos^beta theta as a picture",
+    "evaluate": "run the depth-completion experiment over a dataset",
+    "sample-dataset": "write the sparse inputs of a whole dataset (.npz per frame, K, seed)",
+    "complete": "complete sparse depth to dense depth guided by the RGB image",
+    "demo": "the sampling experiment on synthetic scenes (gt and sensor)",
+}
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -43,13 +51,31 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"error: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser of ``argv`` (default ``sys.argv[1:]``): the sub-command it names in full, the
+    others by summary only (all that ``geosparse --help`` shows)."""
     parser = _Parser(prog="geosparse", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"geosparse {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name in COMMAND_MODULES:
-        importlib.import_module(f"{__name__}.{name}").add_parser(subparsers)
+    chosen = command_of(sys.argv[1:] if argv is None else argv)
+    for name, summary in COMMANDS.items():
+        if name == chosen:
+            command_module(name).add_parser(subparsers, summary)
+        else:
+            subparsers.add_parser(name, help=summary)
     return parser
+
+
+def command_of(argv) -> str | None:
+    """The sub-command ``argv`` names: its first word that is not an option (the top-level
+    options take no values), if it is one of :data:`COMMANDS`; else None."""
+    words = [a for a in argv if not a.startswith("-")]
+    return words[0] if words and words[0] in COMMANDS else None
+
+
+def command_module(name: str):
+    """The module of ``geosparse.cli`` that implements the sub-command ``name``, imported."""
+    return importlib.import_module(f"{__name__}.{name.replace('-', '_')}")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -67,8 +93,9 @@ def cli_message(exc: GeosparseError, args: argparse.Namespace) -> str:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        parser = build_parser()  # imports every command: most of the start-up time
+        parser = build_parser(argv)  # imports the named command: most of the start-up time
         args = parser.parse_args(argv)
         warnings.showwarning = _show_warning
         try:

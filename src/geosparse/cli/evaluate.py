@@ -20,10 +20,8 @@ from .executor_options import add_executor_arguments, build_executor
 EXIT_UNITS_FAILED = 1
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "evaluate", help="run the depth-completion experiment over a dataset", description=__doc__
-    )
+def add_parser(subparsers, summary: str) -> None:
+    p = subparsers.add_parser("evaluate", help=summary, description=__doc__)
     add_dataset_arguments(p)
     p.add_argument(
         "--exclude-sampled", action="store_true", help="leave the sampled pixels out of the metrics"

@@ -28,7 +28,6 @@ from ..errors import ConfigError
 from ..io import load_depth, load_labels, save_depth
 from ..options import parse_spec
 from ..samplers import RECOMMENDED_SAMPLER, available_samplers, sample
-from ..viz import save_preview_png, save_reliability_png
 from .common import (
     DEPTH_SUFFIXES,
     PNG,
@@ -43,9 +42,9 @@ from .common import (
 )
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("sample", help="draw K sparse depth pixels from a depth map",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_parser(subparsers, summary: str) -> None:
+    p = subparsers.add_parser("sample", help=summary, description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     add_depth_arguments(p)
     p.add_argument("-k", "--k", type=int, required=True, help="number of pixels to draw")
     p.add_argument("--sampler", default=RECOMMENDED_SAMPLER,
@@ -84,6 +83,8 @@ def run(args) -> int:
         depth, args.k, sampler=args.sampler, intrinsics=intrinsics, seed=args.seed, rgb=rgb,
         labels=labels, given=given, allow_fewer=args.allow_fewer, **normal_options(args),
     )
+    if weights_out or preview:
+        from ..viz import save_preview_png, save_reliability_png  # matplotlib, only for pictures
     with outputs.commit() as staged:
         save_depth(staged[out], result.depth, scale=args.depth_scale or 1000.0)
         if weights_out and result.weights is not None:

@@ -17,9 +17,9 @@ from .evaluate import EXIT_UNITS_FAILED, _numbers, add_dataset_arguments, datase
 from .executor_options import add_executor_arguments, build_executor
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers, summary: str) -> None:
     p = subparsers.add_parser(
-        "sample-dataset", help="write the sparse inputs of a whole dataset (.npz per frame, K, seed)",
+        "sample-dataset", help=summary,
         description=__doc__,
     )
     add_dataset_arguments(p)
