@@ -6,6 +6,7 @@ only by :mod:`geosparse.torch` and the Marigold-DC backend.
 
 from .backprojection import backproject
 from .errors import (
+    CheckpointError,
     ConfigError,
     DepthFileError,
     GeosparseError,
@@ -43,4 +44,5 @@ __all__ = [
     "UnknownNameError",
     "ConfigError",
     "ModelUnavailableError",
+    "CheckpointError",
 ]

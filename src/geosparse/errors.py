@@ -43,3 +43,7 @@ class ConfigError(GeosparseError, ValueError):
 
 class ModelUnavailableError(ConfigError):
     """A model checkpoint, or the packages that run it, are not available on this machine."""
+
+
+class CheckpointError(ModelUnavailableError):
+    """A model checkpoint that is missing, unreadable, corrupt or made for another architecture."""

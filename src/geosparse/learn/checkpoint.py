@@ -1,0 +1,201 @@
+"""Checkpoints: safetensors files with a JSON header describing the model (never pickle).
+
+A checkpoint holds the network's tensors under ``model.<name>`` and, in the safetensors
+metadata under the key ``geosparse``, a JSON object::
+
+    {"format": "geosparse-learned", "format_version": 1, "architecture": "sparse-unet",
+     "model": {"widths": [...]}, "inputs": {"channels": [...], "pyramid": [...], ...},
+     "output": "...", "training": {...}}
+
+A training run's checkpoints also hold the optimizer's tensors under ``optimizer.<i>.<name>``
+and its position in ``"train_state"``; the backend reads only the model part, so any of a
+run's checkpoints can be used for completion. Reading checks the format, the architecture,
+the input channels and every tensor's name and shape, and raises
+:class:`~geosparse.errors.CheckpointError` with one line saying what is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import save_file
+
+from ..errors import CheckpointError, ConfigError
+from ..io import atomic_write
+from .model import (
+    ARCHITECTURE,
+    INPUT_CHANNELS,
+    PYRAMID_CHANNELS,
+    RGB_MEAN,
+    RGB_STD,
+    DepthCompletionNet,
+    ModelConfig,
+)
+
+__all__ = ["Checkpoint", "save_checkpoint", "read_checkpoint", "load_model", "model_metadata"]
+
+FORMAT = "geosparse-learned"
+FORMAT_VERSION = 1
+METADATA_KEY = "geosparse"
+MODEL_PREFIX = "model."
+OPTIMIZER_PREFIX = "optimizer."
+
+
+@dataclass
+class Checkpoint:
+    """What a checkpoint file holds: the model's metadata and tensors, and optionally the
+    optimizer's tensors and the training state."""
+
+    metadata: dict
+    model_tensors: dict[str, torch.Tensor]
+    optimizer_tensors: dict[str, torch.Tensor] = field(default_factory=dict)
+
+    @property
+    def model_config(self) -> ModelConfig:
+        return ModelConfig.from_dict(self.metadata["model"])
+
+    @property
+    def train_state(self) -> dict | None:
+        return self.metadata.get("train_state")
+
+    def build_model(self, device: str | torch.device = "cpu") -> DepthCompletionNet:
+        """The network with these weights, in eval mode on ``device``."""
+        model = DepthCompletionNet(self.model_config)
+        model.load_state_dict(self.model_tensors, strict=True)
+        return model.to(device).eval()
+
+
+def model_metadata(model: DepthCompletionNet) -> dict:
+    """The JSON header that describes ``model``'s architecture, inputs and output."""
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "architecture": ARCHITECTURE,
+        "model": model.config.to_dict(),
+        "inputs": {
+            "channels": list(INPUT_CHANNELS),
+            "pyramid": list(PYRAMID_CHANNELS),
+            "s": "median of the frame's positive sparse depths (metres)",
+            "rgb": f"(value / 255 - {RGB_MEAN}) / {RGB_STD}",
+            "multiple": model.multiple,
+            "padding": "right and bottom to the multiple; image edge-replicated, sparse empty",
+        },
+        "output": "metres = s * exp(log(nearest prefill / s) + network output)",
+    }
+
+
+def save_checkpoint(
+    path,
+    model: DepthCompletionNet,
+    *,
+    training: dict | None = None,
+    optimizer: torch.optim.Optimizer | None = None,
+    train_state: dict | None = None,
+) -> Path:
+    """Write ``model`` (and optionally the optimizer and training state) to ``path`` atomically.
+
+    ``training`` describes how the weights were made (free-form JSON, e.g. the command);
+    ``train_state`` is what a resumed run needs besides the tensors (JSON).
+    """
+    metadata = model_metadata(model)
+    if training is not None:
+        metadata["training"] = training
+    tensors = {MODEL_PREFIX + k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    if optimizer is not None:
+        state = optimizer.state_dict()
+        for index, values in state["state"].items():
+            for name, value in values.items():
+                tensors[f"{OPTIMIZER_PREFIX}{index}.{name}"] = torch.as_tensor(value).detach().cpu().contiguous()
+        metadata["optimizer_param_groups"] = state["param_groups"]
+    if train_state is not None:
+        metadata["train_state"] = train_state
+    path = Path(path)
+    with atomic_write(path, suffix=".safetensors") as tmp:
+        save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(metadata, sort_keys=True)})
+    return path
+
+
+def read_checkpoint(path) -> Checkpoint:
+    """Read and check a checkpoint file; raises :class:`CheckpointError` on any problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist; give the path of a .safetensors file "
+                              "written by 'geosparse train' (or leave checkpoint out for the shipped model)")
+    try:
+        with safe_open(str(path), framework="pt") as fh:
+            header = fh.metadata() or {}
+            tensors = {name: fh.get_tensor(name) for name in fh.keys()}
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(
+            f"checkpoint {path} is not a readable safetensors file (truncated or corrupt?): {_one_line(exc)}"
+        ) from None
+    metadata = _parse_metadata(path, header)
+    model_tensors = {k[len(MODEL_PREFIX):]: v for k, v in tensors.items() if k.startswith(MODEL_PREFIX)}
+    optimizer_tensors = {k[len(OPTIMIZER_PREFIX):]: v for k, v in tensors.items() if k.startswith(OPTIMIZER_PREFIX)}
+    checkpoint = Checkpoint(metadata, model_tensors, optimizer_tensors)
+    _check_tensors(path, checkpoint)
+    return checkpoint
+
+
+def load_model(path, device: str | torch.device = "cpu") -> tuple[DepthCompletionNet, dict]:
+    """The checked network of a checkpoint, in eval mode on ``device``, and its metadata."""
+    checkpoint = read_checkpoint(path)
+    return checkpoint.build_model(device), checkpoint.metadata
+
+
+def _parse_metadata(path: Path, header: dict) -> dict:
+    if METADATA_KEY not in header:
+        raise CheckpointError(f"checkpoint {path} has no '{METADATA_KEY}' metadata; it was not written by geosparse")
+    try:
+        metadata = json.loads(header[METADATA_KEY])
+    except ValueError:
+        raise CheckpointError(f"checkpoint {path} has a corrupt '{METADATA_KEY}' metadata header (not JSON)") from None
+    if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {path} is not a {FORMAT} checkpoint")
+    if metadata.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {path} has format version {metadata.get('format_version')!r}; this geosparse "
+            f"reads version {FORMAT_VERSION}"
+        )
+    if metadata.get("architecture") != ARCHITECTURE:
+        raise CheckpointError(
+            f"checkpoint {path} holds architecture {metadata.get('architecture')!r}, not {ARCHITECTURE!r}"
+        )
+    channels = (metadata.get("inputs") or {}).get("channels")
+    if channels != list(INPUT_CHANNELS):
+        raise CheckpointError(
+            f"checkpoint {path} expects input channels {channels}, but this geosparse feeds {list(INPUT_CHANNELS)}"
+        )
+    try:
+        ModelConfig.from_dict(metadata.get("model") or {})
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint {path} has unusable model settings: {exc}") from None
+    return metadata
+
+
+def _check_tensors(path: Path, checkpoint: Checkpoint) -> None:
+    expected = DepthCompletionNet(checkpoint.model_config).state_dict()
+    missing = sorted(set(expected) - set(checkpoint.model_tensors))
+    unexpected = sorted(set(checkpoint.model_tensors) - set(expected))
+    if missing or unexpected:
+        raise CheckpointError(
+            f"checkpoint {path} does not match its architecture: missing tensors {missing[:3]}, "
+            f"unexpected tensors {unexpected[:3]}"
+        )
+    for name, reference in expected.items():
+        tensor = checkpoint.model_tensors[name]
+        if tensor.shape != reference.shape or tensor.dtype != reference.dtype:
+            raise CheckpointError(
+                f"checkpoint {path}: tensor {name} is {tuple(tensor.shape)} {tensor.dtype}, the architecture "
+                f"needs {tuple(reference.shape)} {reference.dtype}"
+            )
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise CheckpointError(f"checkpoint {path}: tensor {name} holds NaN/inf values")
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
