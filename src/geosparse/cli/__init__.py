@@ -15,7 +15,7 @@ import warnings
 from ..errors import GeosparseError
 
 #: Modules of ``geosparse.cli`` that provide a sub-command, in help order.
-COMMAND_MODULES = ["sample", "reliability", "evaluate", "complete", "demo"]
+COMMAND_MODULES = ["sample", "reliability", "evaluate", "complete", "train", "demo"]
 
 EXIT_USAGE = 2
 

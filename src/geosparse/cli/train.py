@@ -1,0 +1,148 @@
+"""``geosparse train``: train the ``learned`` completion backend's network, resumable.
+
+Writes OUT/last.safetensors (resume point), OUT/best.safetensors (lowest validation MAE),
+OUT/train.csv, OUT/curves.png and OUT/run.json. Running the same command again continues from
+OUT/last.safetensors; Ctrl-C saves it and exits with code 130. Use the result with
+``--backend learned:checkpoint=OUT/best.safetensors``. Needs the ``geosparse[torch]`` extra.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from ..errors import ConfigError, ModelUnavailableError
+from ..options import parse_value
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("train", help="train the learned completion network", description=__doc__)
+    p.add_argument("--dataset", default="synthetic",
+                   help="synthetic (default; procedural rooms rendered once into the cache), nyu, "
+                   "rgbd-folder, marigold-folder, ...")
+    p.add_argument("--path", help="the dataset's file or folder (not for synthetic)")
+    p.add_argument("--dataset-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="another option of the dataset reader (repeatable), e.g. protocol=marigold-dc-nyu")
+    p.add_argument("--sampler", action="append", default=None, metavar="SPEC",
+                   help="sampler spec of the sparse inputs, e.g. uniform or poisson-disk:weight=geometry; "
+                   "repeat it for a mixture (each sample draws one; default uniform)")
+    p.add_argument("--k", default="100-500", help="sparse points per sample: N or LOW-HIGH (default 100-500)")
+    p.add_argument("--protocol", action="append", default=None, choices=("gt", "sensor"),
+                   help="gt: sample from the true depth; sensor: from the simulated Kinect (or the "
+                   "dataset's raw) depth; repeat for a mixture (default gt)")
+    length = p.add_mutually_exclusive_group(required=True)
+    length.add_argument("--steps", type=int, help="optimizer steps (deterministic)")
+    length.add_argument("--minutes", type=float,
+                        help="train for this many minutes (the step count then depends on the machine)")
+    p.add_argument("--batch", type=int, default=8, help="samples per step (default 8)")
+    p.add_argument("--size", default="160x120", help="training frame size WxH (default 160x120)")
+    p.add_argument("--scales", default="1",
+                   help="synthetic scenes also rendered at these multiples of --size and cropped to it, "
+                   "K scaled by 1/scale^2, e.g. 1,2 (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights and of every random choice (default 0)")
+    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    p.add_argument("--out", required=True, help="output folder (resumed when it holds last.safetensors)")
+    p.add_argument("--scenes", type=int, default=1000, help="synthetic training scenes (default 1000)")
+    p.add_argument("--validation-scenes", type=int, default=32,
+                   help="synthetic validation scenes, or last frames of another dataset (default 32)")
+    p.add_argument("--validate-every", type=int, default=250, help="steps between validations (default 250)")
+    p.add_argument("--checkpoint-every", type=int, default=250,
+                   help="steps between saves of last.safetensors (default 250)")
+    p.add_argument("--lr", type=float, default=2e-3, help="peak learning rate of AdamW (default 2e-3)")
+    p.add_argument("--widths", help="network channels per halving of the image (default 16,32,64,96,128)")
+    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
+                   help="fp32 (default) or bf16 autocast of the forward pass (about 2x faster on CPUs "
+                   "with AVX512-BF16/AMX and on GPUs)")
+    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
+    p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--cache", help="folder of the rendered synthetic scenes (default OUT/cache)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def _k_range(text: str) -> tuple[int, int]:
+    low, _, high = text.partition("-")
+    try:
+        return int(low), int(high or low)
+    except ValueError:
+        raise ConfigError(f"--k must be N or LOW-HIGH, e.g. 100-500, got {text!r}") from None
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--size must look like 160x120, got {text!r}") from None
+    return width, height
+
+
+def _integers(text: str, what: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(f"{what} must be comma-separated integers, got {text!r}") from None
+
+
+def _dataset_options(args) -> dict:
+    options = {"path": args.path} if args.path else {}
+    for item in args.dataset_option:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError(f"--dataset-option {item!r} must look like key=value")
+        options[key.strip().replace("-", "_")] = parse_value(value)
+    return options
+
+
+def _import_learn():
+    try:
+        from .. import learn
+    except ImportError as exc:
+        raise ModelUnavailableError(
+            f"geosparse train needs torch and safetensors ({exc}); install them with: pip install 'geosparse[torch]'"
+        ) from None
+    return learn
+
+
+def build_config(args):
+    learn = _import_learn()
+    ModelConfig, TrainConfig = learn.ModelConfig, learn.TrainConfig
+    model = ModelConfig()
+    if args.widths:
+        model = ModelConfig(widths=_integers(args.widths, "--widths"))
+    return TrainConfig(
+        out=args.out,
+        dataset=args.dataset,
+        dataset_options=_dataset_options(args),
+        samplers=tuple(args.sampler or ["uniform"]),
+        k=_k_range(args.k),
+        protocols=tuple(dict.fromkeys(args.protocol or ["gt"])),
+        steps=args.steps,
+        minutes=args.minutes,
+        batch=args.batch,
+        size=_size(args.size),
+        scales=_integers(args.scales, "--scales"),
+        seed=args.seed,
+        device=args.device,
+        scenes=args.scenes,
+        validation_scenes=args.validation_scenes,
+        validate_every=args.validate_every,
+        checkpoint_every=args.checkpoint_every,
+        learning_rate=args.lr,
+        model=model,
+        precision=args.precision,
+        workers=args.workers,
+        cache=args.cache,
+        threads=args.threads,
+        progress=not args.no_progress,
+        command=["geosparse", *sys.argv[1:]],
+    )
+
+
+def run(args) -> int:
+    config = build_config(args)
+    result = _import_learn().train(config)
+    resumed = f" (resumed at step {result.resumed_from})" if result.resumed_from else ""
+    print(f"trained {result.steps} steps{resumed}; best validation MAE {result.best_val_mae:.4f} m "
+          f"at step {result.best_step}")
+    print(f"wrote {args.out}/best.safetensors, last.safetensors, train.csv, curves.png and run.json; "
+          f"use it with --backend learned:checkpoint={args.out}/best.safetensors")
+    return 0
