@@ -90,6 +90,6 @@ def check_inputs(rgb, sparse) -> tuple[np.ndarray, np.ndarray]:
 
 def _load_builtin_backends() -> None:
     # Imported lazily so that `import geosparse` stays light; each module registers itself.
-    # `marigold` imports torch/diffusers only when its backend is built, so listing backends
-    # works without them and a missing package is reported by that backend alone.
-    from . import colorization, interpolation, marigold  # noqa: F401
+    # `marigold` and `learned` import torch (and diffusers) only when their backend is built, so
+    # listing backends works without them and a missing package is reported by that backend alone.
+    from . import colorization, interpolation, learned, marigold  # noqa: F401
