@@ -233,6 +233,28 @@ def test_backend_errors_are_those_of_every_backend(tmp_path):
             get_backend(f"learned:checkpoint={path},device=cuda")
 
 
+def test_shipped_model_is_in_the_package_and_describes_itself():
+    from geosparse.completion.learned import shipped_checkpoint_path
+
+    path = shipped_checkpoint_path()
+    assert path.is_file() and path.stat().st_size < 5_000_000
+    training = read_checkpoint(path).metadata["training"]
+    assert training["command"][:2] == ["geosparse", "train"] and training["step"] > 0
+
+
+def test_shipped_model_completes_held_out_frames_better_than_linear():
+    frames = open_dataset("synthetic", frames=3, seed=0, protocol="gt", width=160, height=120)
+    backend, linear = get_backend("learned"), LinearBackend()
+    errors = {"learned": [], "linear": []}
+    for i, frame in enumerate(frames):
+        sparse = sample(frame.depth, 200, sampler="uniform", seed=i).depth
+        for name, b in (("learned", backend), ("linear", linear)):
+            dense = b.complete(frame.rgb, sparse)
+            assert dense.shape == frame.gt.shape and dense.dtype == np.float32 and np.isfinite(dense).all()
+            errors[name].append(np.abs(dense - frame.gt).mean())
+    assert np.mean(errors["learned"]) < 0.9 * np.mean(errors["linear"])
+
+
 # ----------------------------------------------------------------------------- training data
 def test_scene_cache_holds_the_synthetic_dataset_frames(tmp_path):
     cache = SceneCache(tmp_path, 1, 48, 40)

@@ -12,7 +12,7 @@ from importlib import resources
 
 import numpy as np
 
-from ..errors import ConfigError, ModelUnavailableError
+from ..errors import CheckpointError, ConfigError, ModelUnavailableError
 from . import check_inputs, register_backend
 
 __all__ = ["LearnedBackend", "SHIPPED_CHECKPOINT"]
@@ -61,6 +61,9 @@ class LearnedBackend:
         self.threads = threads
         self.device = learn.resolve_device(str(device))
         path = shipped_checkpoint_path() if checkpoint is None else str(checkpoint)
+        if checkpoint is None and not path.is_file():
+            raise CheckpointError(f"the shipped model {path} is missing from this installation; reinstall "
+                                  "geosparse, or pass checkpoint=PATH of a model made with 'geosparse train'")
         self.model, self.metadata = learn.load_model(path, self.device)
         self.checkpoint = str(path)
         self._learn = learn
