@@ -28,8 +28,9 @@ def test_demo_runs_both_protocols_and_resumes(tmp_path):
     for protocol in ("gt", "sensor"):
         folder = tmp_path / protocol
         records = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
-        assert len(records) == 2 * 2 * 2  # frames × K × samplers, one seed
+        assert len(records) == 2 * 2 * 2 * 2  # frames × K × samplers × backends, one seed
         assert all(r["status"] == "ok" for r in records)
+        assert {r["backend"] for r in records} == {"learned", "colorization"}
         config = json.loads((folder / "config.json").read_text())
         assert config["dataset"] == "synthetic" and config["dataset_options"]["protocol"] == protocol
         assert list((folder / "figures").glob("qualitative_*.png"))

@@ -16,8 +16,10 @@ Running it again with the same ``out_dir`` resumes and only rebuilds the reports
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +28,7 @@ from .datasets.synthetic import PROTOCOLS, SyntheticDataset
 from .errors import ConfigError
 from .io import atomic_write
 
-__all__ = ["DemoConfig", "DemoResult", "run_demo"]
+__all__ = ["DemoConfig", "DemoResult", "run_demo", "default_backends"]
 
 PROTOCOL_TITLES = {
     "gt": "Protocol `gt`: sampled from the true depth (the paper's setting)",
@@ -34,17 +36,28 @@ PROTOCOL_TITLES = {
 }
 
 
+def default_backends() -> tuple[str, ...]:
+    """``learned`` (the shipped network) and ``colorization``; ``colorization`` alone, with a
+    warning, where torch is not installed."""
+    if all(importlib.util.find_spec(name) for name in ("torch", "safetensors")):
+        return ("learned", "colorization")
+    warnings.warn("the learned backend needs torch (pip install 'geosparse[torch]'); the demo runs colorization only",
+                  stacklevel=2)
+    return ("colorization",)
+
+
 @dataclass
 class DemoConfig:
     """What the demo runs. The defaults are the issue's: 24 scenes, K ∈ {100, 200, 300, 500},
-    ``uniform`` vs ``geometry``, one CPU backend, both protocols; frames are 160×120 and one
-    seed per frame so that it finishes in a few minutes on two cores."""
+    ``uniform`` vs ``geometry``, the shipped ``learned`` network beside ``colorization``, both
+    protocols; frames are 160×120 and one seed per frame so that it finishes in a few minutes
+    on two cores."""
 
     frames: int = 24
     seed: int = 0
     ks: Sequence[int] = (100, 200, 300, 500)
     samplers: Sequence[str] = ("uniform", "geometry")
-    backend: str = "colorization"
+    backends: Sequence[str] = field(default_factory=default_backends)
     seeds: Sequence[int] = (0,)
     width: int = 160
     height: int = 120
@@ -103,7 +116,7 @@ def run_demo(config: DemoConfig, out_dir) -> DemoResult:
             dataset_options=config.dataset_options(protocol),
             ks=config.ks,
             samplers=config.samplers,
-            backends=(config.backend,),
+            backends=tuple(config.backends),
             seeds=config.seeds,
             figures=config.figures,
             bootstrap_resamples=config.bootstrap_resamples,
@@ -164,7 +177,7 @@ def summary_markdown(config: DemoConfig, result: DemoResult) -> str:
         "# geosparse demo: geometry-aware vs uniform sparse depth on synthetic rooms\n",
         f"{config.frames} procedural scenes (seed {config.seed}) at {config.width}×{config.height}, "
         f"K ∈ {{{', '.join(str(k) for k in config.ks)}}}, samplers {', '.join(config.samplers)}, "
-        f"backend `{config.backend}`, seeds {list(config.seeds)}. Errors in metres against the true depth.\n",
+        f"backends {', '.join(f'`{b}`' for b in config.backends)}, seeds {list(config.seeds)}. Errors in metres against the true depth.\n",
         "![scene](scene.png)\n",
         "`scene.png`: a scene, its materials, the simulated Kinect's raw depth with its holes, the "
         "reliability cos^β θ the geometry sampler computes from that depth, and the sensor's error.\n",
