@@ -64,7 +64,7 @@ class LearnedBackend:
         if checkpoint is None and not path.is_file():
             raise CheckpointError(f"the shipped model {path} is missing from this installation; reinstall "
                                   "geosparse, or pass checkpoint=PATH of a model made with 'geosparse train'")
-        self.model, self.metadata = learn.load_model(path, self.device)
+        self.model, self.metadata = learn.load_model(path, self.device, channels_last=True)
         self.checkpoint = str(path)
         self._learn = learn
 

@@ -62,11 +62,13 @@ class Checkpoint:
     def train_state(self) -> dict | None:
         return self.metadata.get("train_state")
 
-    def build_model(self, device: str | torch.device = "cpu") -> DepthCompletionNet:
-        """The network with these weights, in eval mode on ``device``."""
+    def build_model(self, device: str | torch.device = "cpu", channels_last: bool = False) -> DepthCompletionNet:
+        """The network with these weights, in eval mode on ``device`` (in channels-last memory
+        layout with ``channels_last``, faster on CPU with channels-last inputs)."""
         model = DepthCompletionNet(self.model_config)
         model.load_state_dict(self.model_tensors, strict=True)
-        return model.to(device).eval()
+        model.to(device, memory_format=torch.channels_last if channels_last else torch.contiguous_format)
+        return model.eval()
 
 
 def model_metadata(model: DepthCompletionNet) -> dict:
@@ -141,10 +143,10 @@ def read_checkpoint(path) -> Checkpoint:
     return checkpoint
 
 
-def load_model(path, device: str | torch.device = "cpu") -> tuple[DepthCompletionNet, dict]:
+def load_model(path, device: str | torch.device = "cpu", channels_last: bool = False) -> tuple[DepthCompletionNet, dict]:
     """The checked network of a checkpoint, in eval mode on ``device``, and its metadata."""
     checkpoint = read_checkpoint(path)
-    return checkpoint.build_model(device), checkpoint.metadata
+    return checkpoint.build_model(device, channels_last), checkpoint.metadata
 
 
 def _parse_metadata(path: Path, header: dict) -> dict:
