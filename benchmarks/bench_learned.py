@@ -13,6 +13,7 @@ autocast, median seconds per step over ``--train-steps`` steps, as samples per s
 ``--train-threads`` torch threads (default 1).
 
     python benchmarks/bench_learned.py [--repeats 15] [--train-steps 6] [--checkpoint PATH] [--no-train]
+        [--device cpu|cuda] [--train-threads 1]
 """
 
 from __future__ import annotations
@@ -56,9 +57,10 @@ def median_ms(fn, repeats: int) -> float:
     return 1000.0 * statistics.median(times)
 
 
-def bench_inference(repeats: int, checkpoint: str | None) -> None:
+def bench_inference(repeats: int, checkpoint: str | None, device: torch.device) -> None:
     rgb, sparse, what = inference_frame()
     spec = "learned" if checkpoint is None else f"learned:checkpoint={checkpoint}"
+    spec += ("," if checkpoint else ":") + f"device={device}"
     learned, colorization = get_backend(spec), get_backend("colorization")
     print(f"inference on {what}; median of {repeats} (colorization: {max(3, repeats // 5)})")
     threads = torch.get_num_threads()
@@ -82,31 +84,35 @@ def training_batch(width: int, height: int, batch: int) -> dict:
     return torch.utils.data.default_collate([dataset[i] for i in range(batch)])
 
 
-def training_step(batch: dict, precision: str):
+def training_step(batch: dict, precision: str, device: torch.device):
     """One AdamW step of a fresh default network on ``batch``, as a function."""
     torch.manual_seed(0)
-    model = DepthCompletionNet().to(memory_format=torch.channels_last).train()
+    model = DepthCompletionNet().to(device, memory_format=torch.channels_last).train()
     optimizer = torch.optim.AdamW(model.parameters(), lr=1e-3)
-    inputs = {n: batch[n].contiguous(memory_format=torch.channels_last) for n in ("rgb", "sparse", "prefill", "distance")}
+    inputs = {n: batch[n].to(device).contiguous(memory_format=torch.channels_last)
+              for n in ("rgb", "sparse", "prefill", "distance")}
+    gt = batch["gt"].to(device)
 
     def step():
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
             prediction = model(**inputs)
-        loss = masked_l1(prediction.float(), batch["gt"], inputs["sparse"])
+        loss = masked_l1(prediction.float(), gt, inputs["sparse"])
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        if device.type == "cuda":
+            torch.cuda.synchronize()
 
     return step
 
 
-def bench_training(steps: int, batch_size: int, threads: int) -> None:
+def bench_training(steps: int, batch_size: int, threads: int, device: torch.device) -> None:
     torch.set_num_threads(threads)
-    print(f"training throughput, batch {batch_size}, {torch.get_num_threads()} torch threads, "
-          f"median of {steps} steps")
+    where = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU, {torch.get_num_threads()} torch threads"
+    print(f"training throughput, batch {batch_size}, {where}, median of {steps} steps")
     for width, height in ((160, 120), (320, 240)):
         batch = training_batch(width, height, batch_size)
-        rates = {precision: batch_size / (median_ms(training_step(batch, precision), steps) / 1000.0)
+        rates = {precision: batch_size / (median_ms(training_step(batch, precision, device), steps) / 1000.0)
                  for precision in ("fp32", "bf16")}
         print(f"{width}x{height}: fp32 {rates['fp32']:6.1f} samples/s, bf16 {rates['bf16']:6.1f} samples/s "
               f"({rates['bf16'] / rates['fp32']:.2f} x fp32)")
@@ -121,10 +127,12 @@ def main() -> None:
     parser.add_argument("--train-threads", type=int, default=1,
                         help="torch threads of the training benchmark (default 1, as the shipped model's run)")
     parser.add_argument("--no-train", action="store_true", help="skip the training throughput")
+    parser.add_argument("--device", default="cpu", help="cpu (default) or cuda, for the learned backend and training")
     args = parser.parse_args()
-    bench_inference(args.repeats, args.checkpoint)
+    device = torch.device(args.device)
+    bench_inference(args.repeats, args.checkpoint, device)
     if not args.no_train:
-        bench_training(args.train_steps, args.batch, args.train_threads)
+        bench_training(args.train_steps, args.batch, args.train_threads, device)
 
 
 if __name__ == "__main__":
