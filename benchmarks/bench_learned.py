@@ -30,7 +30,7 @@ from geosparse.completion import get_backend
 from geosparse.datasets import open_dataset
 from geosparse.learn import DepthCompletionNet, SceneCache, TrainingTransform
 from geosparse.learn.training import masked_l1
-from geosparse.sampling import sample
+from geosparse.samplers import sample
 from geosparse.torch import FrameDataset
 
 RGBD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rgbd"

@@ -41,7 +41,7 @@ from geosparse.learn import (  # noqa: E402
 )
 from geosparse.learn.data import check_held_out  # noqa: E402
 from geosparse.learn.training import learning_rate  # noqa: E402
-from geosparse.sampling import sample  # noqa: E402
+from geosparse.samplers import sample  # noqa: E402
 from geosparse.torch import FrameDataset  # noqa: E402
 
 TINY_MODEL = ModelConfig(widths=(8, 12, 16), refine=8)

@@ -2,7 +2,8 @@
 
 Writes OUT/last.safetensors (resume point), OUT/best.safetensors (lowest validation MAE),
 OUT/train.csv, OUT/curves.png and OUT/run.json. Running the same command again continues from
-OUT/last.safetensors; Ctrl-C saves it and exits with code 130. Use the result with
+OUT/last.safetensors; Ctrl-C saves it and exits with code 130. OUT (and --cache) are checked
+before anything is rendered or trained: not the dataset's --path, not a file, writable. Use the result with
 ``--backend learned:checkpoint=OUT/best.safetensors``. Needs the ``geosparse[torch]`` extra.
 """
 
@@ -12,6 +13,7 @@ import sys
 
 from ..errors import ConfigError, ModelUnavailableError
 from ..options import parse_value
+from .common import command_outputs, seed
 
 
 def add_parser(subparsers) -> None:
@@ -38,7 +40,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scales", default="1",
                    help="synthetic scenes also rendered at these multiples of --size and cropped to it, "
                    "K scaled by 1/scale^2, e.g. 1,2 (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights and of every random choice (default 0)")
+    p.add_argument("--seed", type=seed, default=0,
+                   help="seed of the weights and of every random choice, >= 0 (default 0)")
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--out", required=True, help="output folder (resumed when it holds last.safetensors)")
     p.add_argument("--scenes", type=int, default=1000, help="synthetic training scenes (default 1000)")
@@ -138,8 +141,14 @@ def build_config(args):
 
 
 def run(args) -> int:
+    outputs = command_outputs(args, "path")
+    outputs.folder(args.out, "--out")
+    if args.cache:
+        outputs.folder(args.cache, "--cache")
+    outputs.check()
     config = build_config(args)
-    result = _import_learn().train(config)
+    with outputs.commit():
+        result = _import_learn().train(config)
     resumed = f" (resumed at step {result.resumed_from})" if result.resumed_from else ""
     print(f"trained {result.steps} steps{resumed}; best validation MAE {result.best_val_mae:.4f} m "
           f"at step {result.best_step}")

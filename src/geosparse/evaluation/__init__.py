@@ -1,9 +1,18 @@
-"""The evaluation harness: metrics, paired statistics, the resumable runner and its report."""
+"""The evaluation harness: metrics, paired statistics, the resumable runner, its report and figures.
 
+Imports run one way: ``config`` → ``units`` → ``runner`` (records) → ``report`` (summaries) →
+``figures``, tied together by ``pipeline`` (:func:`run_evaluation`); ``sample_dataset`` writes
+the units' sparse inputs to disk with the runner's machinery. Both take an executor
+(:mod:`geosparse.executors`; :mod:`geosparse.distributed` for Ray).
+"""
+
+from .config import EvaluationConfig
 from .metrics import METRIC_NAMES, coverage, depth_metrics, evaluation_mask, sample_error
+from .pipeline import run_evaluation
 from .report import Summary, build_summary
-from .runner import EvaluationConfig, UnitContext, register_measure, run_evaluation, unit_rng
+from .runner import UnitContext, register_measure
 from .statistics import PairedComparison, compare_paired, paired_bootstrap_ci, wilcoxon_p
+from .units import unit_rng
 
 __all__ = [
     "EvaluationConfig",

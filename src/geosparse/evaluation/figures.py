@@ -17,9 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..completion import get_backend
 from ..options import parse_spec
 from ..reliability import angle_score
 from ..viz import new_figure, save_figure, show_depth, show_error, show_reliability, show_samples
+from .metrics import depth_metrics, evaluation_mask
+from .units import draw_unit_sample, prepare_frame
 
 __all__ = ["plot_error_vs_k", "qualitative_panel", "write_figures"]
 
@@ -37,9 +40,10 @@ def plot_error_vs_k(summary, backend: str, samplers, ks, path) -> Path:
         ax = fig.add_subplot(1, 2, index + 1)
         for n, sampler in enumerate(samplers):
             rows = [summary.row(backend, k, sampler) for k in ks]
-            mean = np.array([r[f"mean_{metric}"] for r in rows])
-            low = np.array([r[f"ci_low_{metric}"] for r in rows])
-            high = np.array([r[f"ci_high_{metric}"] for r in rows])
+            # .get: a metric no record of this backend has, or a CI that is n/a, is NaN: no point
+            mean = np.array([r.get(f"mean_{metric}", np.nan) for r in rows])
+            low = np.array([r.get(f"ci_low_{metric}", np.nan) for r in rows])
+            high = np.array([r.get(f"ci_high_{metric}", np.nan) for r in rows])
             ax.errorbar(
                 np.array(ks) + (n - (len(samplers) - 1) / 2) * 3,
                 mean,
@@ -59,10 +63,6 @@ def plot_error_vs_k(summary, backend: str, samplers, ks, path) -> Path:
 
 def qualitative_panel(frame, k: int, samplers, backend_spec: str, seed: int, config, normals, path) -> Path:
     """The paper's qualitative figure for one frame and K (see the module doc)."""
-    from ..completion import get_backend
-    from .metrics import depth_metrics, evaluation_mask
-    from .runner import draw_unit_sample
-
     backend = get_backend(backend_spec)
     draws = [draw_unit_sample(frame, normals, k, s, seed, config.sample_from) for s in samplers]
     reliability = next((d.weights for d in draws if d.weights is not None), None)
@@ -110,8 +110,6 @@ def write_figures(summary, config, dataset, frames, folder) -> list[Path]:
 
     ``frames`` are the (dataset position, frame id) pairs of the run, in order.
     """
-    from .runner import prepare_frame
-
     folder = Path(folder)
     written = []
     if config.plots:

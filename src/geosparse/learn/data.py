@@ -29,6 +29,7 @@ from ..datasets import Frame, open_dataset
 from ..errors import ConfigError, ShapeMismatchError
 from ..intrinsics import Intrinsics
 from ..io import atomic_write
+from ..samplers import check_sampler_spec, sample
 from ..torch import SparseDepthTransform
 from .inputs import nearest_prefill, padded_size
 
@@ -192,10 +193,12 @@ def check_held_out(train_scene_seeds: Sequence[int]) -> None:
 
 
 def check_samplers(specs: Sequence[str]) -> None:
-    """Raise the sampler's own error for a spec with an unknown name or option, by drawing
-    a few pixels of a small tilted plane with it."""
-    from ..sampling import sample
-
+    """Raise the sampler's own error for a spec with an unknown name or option, or a value
+    that does not fit it (:func:`~geosparse.samplers.check_sampler_spec`), then for options
+    that do not go together, by drawing a few pixels of a small tilted plane with it (the
+    plane is also the ``given`` points, so that sampler draws too)."""
+    for spec in specs:
+        check_sampler_spec(spec)
     size = 32
     intr = Intrinsics(30.0, 30.0, (size - 1) / 2, (size - 1) / 2, size, size)
     u = (np.arange(size) - intr.cx) / intr.fx
@@ -203,7 +206,8 @@ def check_samplers(specs: Sequence[str]) -> None:
     rgb = np.zeros((size, size, 3), dtype=np.uint8)
     for spec in specs:
         SparseDepthTransform(1, spec)
-        sample(depth, 4, sampler=spec, intrinsics=intr, rng=np.random.default_rng(0), rgb=rgb, allow_fewer=True)
+        sample(depth, 4, sampler=spec, intrinsics=intr, rng=np.random.default_rng(0), rgb=rgb, given=depth,
+               allow_fewer=True)
 
 
 class TrainingTransform:

@@ -4,7 +4,10 @@ The output folder holds ``last.safetensors`` (model, optimizer and position, wri
 ``checkpoint_every`` steps, at the end and on Ctrl-C), ``best.safetensors`` (the model with
 the lowest validation MAE so far), ``train.csv``, ``curves.png`` and ``run.json``; every file
 is written atomically. Running the same configuration into the same folder resumes from
-``last.safetensors``.
+``last.safetensors``. The output folder, and the scene cache folder when one is given, are
+checked before anything is rendered or trained (:class:`~geosparse.outputs.OutputSet`: not the
+dataset's own folder, not a file, writable); a run that fails before it writes leaves no folder
+it created behind, and a second run into a folder that one is writing to is refused.
 
 Reproducibility: the model's initial weights come from ``seed``; the order of the training
 frames in epoch e from ``(seed, e)``; each sample's crop, sampler, K, sparse pixels, flip and
@@ -20,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import fcntl
 import io
 import json
 import math
@@ -41,6 +43,7 @@ from tqdm import tqdm
 from ..datasets import open_dataset
 from ..errors import ConfigError, ModelUnavailableError
 from ..io import atomic_write
+from ..outputs import OutputSet, exclusive
 from ..torch import FrameDataset
 from .checkpoint import read_checkpoint, save_checkpoint
 from .data import (
@@ -433,16 +436,6 @@ class _Interrupt:
         return False
 
 
-@contextlib.contextmanager
-def _exclusive(out: Path) -> Iterator[None]:
-    with open(out / ".lock", "w") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ConfigError(f"another training run is writing to {out}; wait for it or use another --out") from None
-        yield
-
-
 def train(config: TrainConfig, *, on_step: Callable[[int, dict], None] | None = None) -> TrainResult:
     """Train (or resume training) into ``config.out``; see the module docstring.
 
@@ -450,18 +443,17 @@ def train(config: TrainConfig, *, on_step: Callable[[int, dict], None] | None = 
     validation numbers on validation steps). Ctrl-C (SIGINT) stops after the current step,
     saves ``last.safetensors`` and raises :class:`KeyboardInterrupt`.
     """
-    out = Path(config.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"output {out} is a file; give a folder")
-    source = config.dataset_options.get("path")
-    if source is not None and out.resolve() == Path(source).resolve():
-        raise ConfigError(f"output {out} is the dataset's own folder; give another --out")
+    outputs = OutputSet()
+    outputs.input(config.dataset_options.get("path"), "dataset path")
+    folder = outputs.folder(config.out, "output folder")
+    if config.cache is not None:
+        outputs.folder(config.cache, "scene cache folder")
+    outputs.check()
     device = resolve_device(config.device)
     check_samplers(config.samplers)
     frames = None if config.dataset == "synthetic" else _open(config)  # bad options fail before any write
-    out.mkdir(parents=True, exist_ok=True)
-    with _exclusive(out):
-        return _run(config, out, device, on_step, frames)
+    with outputs.commit() as staged, exclusive(staged[folder], "training run"):
+        return _run(config, staged[folder], device, on_step, frames)
 
 
 def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) -> TrainResult:
