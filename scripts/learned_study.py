@@ -17,6 +17,7 @@ Resumable: a finished training run is skipped (an unfinished one continues from 
 checkpoint), and the harness skips finished evaluation units; run the same command again.
 
     python scripts/learned_study.py [--out study-learned] [--quick | --budget STEPS] [--only NAMES]
+        [--train-only NAMES] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -86,7 +87,8 @@ def training_configs(out: Path, budget: Budget, args) -> dict[str, TrainConfig]:
             scenes=budget.scenes, validation_scenes=budget.validation_scenes,
             validate_every=max(1, budget.steps // 10), checkpoint_every=max(1, budget.steps // 10),
             log_every=max(1, budget.steps // 100), learning_rate=4e-3, precision=args.precision,
-            device=args.device, workers=args.workers, threads=args.threads, cache=str(out / "cache"),
+            device=args.device, workers=args.workers, threads=args.threads,
+            cache=str(args.cache or out / "cache"),
             progress=not args.no_progress,
         )
         for name, (samplers, protocols) in TRAINING.items()
@@ -281,6 +283,9 @@ def main() -> None:
     size.add_argument("--quick", action="store_true", help="tiny budget and frames (checks the pipeline)")
     size.add_argument("--budget", type=int, help=f"training steps per model (default {FULL.steps})")
     parser.add_argument("--only", help="run only these evaluations (comma separated: synthetic-gt, synthetic-sensor, real)")
+    parser.add_argument("--train-only", help="train only these settings (comma separated names of TRAINING) and stop: "
+                        "lets several processes train side by side")
+    parser.add_argument("--cache", type=Path, help="folder of rendered training scenes (default OUT/cache)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
     parser.add_argument("--workers", type=int, default=1)
@@ -293,8 +298,11 @@ def main() -> None:
     out = args.out
     train_configs = training_configs(out, budget, args)
     for name, config in train_configs.items():
-        print(f"== train {name}")
-        train(config)
+        if args.train_only is None or name in args.train_only.split(","):
+            print(f"== train {name}")
+            train(config)
+    if args.train_only is not None:
+        return
     eval_configs = evaluation_configs(out, budget, not args.no_progress)
     if args.only:
         eval_configs = {k: v for k, v in eval_configs.items() if k in args.only.split(",")}

@@ -154,13 +154,15 @@ def test_unit_rng_is_a_function_of_its_parameters():
     assert not np.array_equal(draw, unit_rng(0, "f1", 100, "geometry:beta=2").random(4))
 
 
-def test_bad_configs_raise():
+def test_bad_configs_raise(tmp_path):
     with pytest.raises(ConfigError):
         _config(ks=())
     with pytest.raises(ConfigError):
         _config(seeds=(0, 0))
+    out = tmp_path / "never-created"
     with pytest.raises(UnknownNameError):
-        run_evaluation(_config(samplers=("uniform", "nonsense")), "unused-folder-never-created")
+        run_evaluation(_config(samplers=("uniform", "nonsense")), out)
+    assert not out.exists(), "a run refused for its config must write nothing"
 
 
 def test_results_store_drops_a_cut_line(tmp_path):

@@ -226,7 +226,7 @@ def test_backend_errors_are_those_of_every_backend(tmp_path):
         backend.complete(rgb, np.zeros((20, 24), np.float32))
     with pytest.raises(ShapeMismatchError):
         backend.complete(rgb, np.ones((21, 24), np.float32))
-    with pytest.raises(ConfigError, match="does not take"):
+    with pytest.raises(ConfigError, match=r"^unknown option steps for backend .learned.; options are checkpoint, device, threads$"):
         get_backend(f"learned:checkpoint={path},steps=3")
     if not torch.cuda.is_available():
         with pytest.raises(ModelUnavailableError, match="CUDA"):
@@ -393,7 +393,7 @@ def test_tiny_model_overfits_a_few_frames_far_below_linear(tmp_path):
         (["--k", "a-b"], "--k must be"),
         (["--k", "60-20"], "0 < low <= high"),
         (["--sampler", "nonsense"], "unknown sampler"),
-        (["--sampler", "uniform:beta=2"], "does not take"),
+        (["--sampler", "uniform:beta=2"], "unknown option beta for sampler 'uniform'; it takes no options"),
         (["--dataset", "nope"], "unknown dataset"),
         (["--dataset", "rgbd-folder", "--path", "/nonexistent/frames"], "not a folder"),
         (["--batch", "0"], "batch must be a positive"),
