@@ -26,7 +26,8 @@ from geosparse.datasets import Frame, open_dataset, register_dataset
 from geosparse.datasets.synthetic_rooms import SyntheticDataset
 from geosparse.errors import ConfigError, GeosparseError, InvalidDepthError, NotEnoughPixelsError
 from geosparse.evaluation import EvaluationConfig, run_evaluation
-from geosparse.evaluation.runner import LOCK_FILE, RESULTS_FILE
+from geosparse.evaluation.runner import RESULTS_FILE
+from geosparse.outputs import LOCK_FILE
 
 from .test_outputs import tree, unwritable  # noqa: F401  (a fixture)
 
@@ -463,10 +464,10 @@ def test_16_a_stale_lock_is_harmless_and_a_held_one_refuses(frame, capsys):
 
 def test_16_a_lock_file_replaced_while_waiting_is_taken_again(frame, monkeypatch):
     """Run B opens .lock just before run A removes it: B must not lock the removed file."""
-    import geosparse.evaluation.runner as runner
+    import geosparse.outputs as outputs_module
 
     out, calls = frame / "run", []
-    real_flock = runner.fcntl.flock
+    real_flock = outputs_module.fcntl.flock
 
     def flock(fh, flags):
         calls.append(os.fstat(fh.fileno()).st_ino)
@@ -475,7 +476,7 @@ def test_16_a_lock_file_replaced_while_waiting_is_taken_again(frame, monkeypatch
             (out / LOCK_FILE).write_text("")
         return real_flock(fh, flags)
 
-    monkeypatch.setattr(runner.fcntl, "flock", flock)
+    monkeypatch.setattr(outputs_module.fcntl, "flock", flock)
     run_evaluation(EvaluationConfig(dataset="hostile-planes", ks=(10,), samplers=("uniform",),
                                     backends=("nearest",), seeds=(0,), plots=False, progress=False), out)
     assert len(calls) == 2 and calls[0] != calls[1], "the lock was taken again on the file the path names"

@@ -77,6 +77,10 @@ class ModelUnavailableError(ConfigError):
     """A model checkpoint, or the packages that run it, are not available on this machine."""
 
 
+class CheckpointError(ModelUnavailableError):
+    """A model checkpoint that is missing, unreadable, corrupt or made for another architecture."""
+
+
 class OutputPathError(GeosparseError, OSError):
     """An output path that cannot be written, or that would overwrite an input or another output."""
 

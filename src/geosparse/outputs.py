@@ -31,11 +31,15 @@ What remains is the moment between two renames: a process killed there (SIGKILL,
 leaves some outputs new and the others old, with hidden ``.NAME.*`` temporary files beside
 them. Folder outputs (an evaluation folder) are created by the commit and filled by the block;
 they are removed again only if the block fails and they are still empty.
+
+:func:`exclusive` keeps a second run of a resumable command out of an output folder while
+the first one writes into it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import secrets
 import tempfile
@@ -43,11 +47,13 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import OutputPathError
+from .errors import ConfigError, OutputPathError
 
-__all__ = ["Output", "OutputSet", "Staging"]
+__all__ = ["Output", "OutputSet", "Staging", "exclusive", "LOCK_FILE"]
 
 FILE, FOLDER = "file", "folder"
+#: The lock file of :func:`exclusive` in an output folder.
+LOCK_FILE = ".lock"
 #: Longest file name (bytes) of the usual file systems (ext4, XFS, APFS, NTFS).
 _NAME_MAX = 255
 _UMASK = os.umask(0)
@@ -299,3 +305,43 @@ def _backup(path: Path) -> Path | None:
     except OSError:
         return None
     return backup
+
+
+@contextlib.contextmanager
+def exclusive(out: Path, activity: str = "evaluation") -> Iterator[None]:
+    """Hold the fcntl lock of ``out/.lock`` while the block runs, then remove the file: a
+    second run into ``out`` is refused ("another ``activity`` is writing to ...").
+
+    The kernel drops an fcntl lock when its process ends, however it ends, so a ``.lock`` left
+    by a killed run locks nothing and is reused. The file is removed while still locked; a run
+    that opened it just before then finds, once it holds the lock, that the path names another
+    file (or none) and starts over, so two runs never hold locks on different files.
+    """
+    path = Path(out) / LOCK_FILE
+    while True:
+        fh = open(path, "a")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            raise ConfigError(
+                f"another {activity} is writing to {out}; wait for it or use another --out"
+            ) from None
+        if _names_file(path, fh):
+            break
+        fh.close()
+    try:
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+        fh.close()
+
+
+def _names_file(path: Path, fh) -> bool:
+    try:
+        named = os.stat(path)
+    except FileNotFoundError:
+        return False
+    held = os.fstat(fh.fileno())
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)

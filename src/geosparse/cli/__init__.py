@@ -28,6 +28,7 @@ COMMANDS = {
     "evaluate": "run the depth-completion experiment over a dataset",
     "sample-dataset": "write the sparse inputs of a whole dataset (.npz per frame, K, seed)",
     "complete": "complete sparse depth to dense depth guided by the RGB image",
+    "train": "train the learned completion network",
     "demo": "the sampling experiment on synthetic scenes (gt and sensor)",
 }
 

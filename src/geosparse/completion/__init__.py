@@ -4,14 +4,18 @@
   :func:`check_backend_spec`, :func:`complete`, :func:`check_inputs`; it knows no backend.
 - :mod:`.interpolation`: ``nearest`` and ``linear``.
 - :mod:`.colorization`: ``colorization`` (Levin et al.'s image-guided optimisation).
-- :mod:`.marigold`: ``marigold-dc``, the paper's model; torch and diffusers are imported when
-  the backend is built, so importing this package does not load them.
+- :mod:`.learned`: ``learned``, the project's own network (:mod:`geosparse.learn`) with the
+  model shipped in the package.
+- :mod:`.marigold`: ``marigold-dc``, the paper's model.
+
+``learned`` and ``marigold-dc`` import torch (and diffusers) when their backend is built, so
+importing this package does not load them.
 
 Importing this package imports the backend modules, which register their backends; a new
 backend module joins the import list below.
 """
 
-from . import colorization, interpolation, marigold  # noqa: F401  (they register their backends)
+from . import colorization, interpolation, learned, marigold  # noqa: F401  (they register their backends)
 from .registry import (
     CompletionBackend,
     available_backends,

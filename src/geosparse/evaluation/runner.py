@@ -15,8 +15,6 @@ Per-record measures beyond the depth metrics are functions registered with
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
 import math
 import os
@@ -34,6 +32,7 @@ from ..datasets import Frame, open_dataset
 from ..errors import ConfigError, WorkerLostError
 from ..executors import FrameTask
 from ..io import atomic_write
+from ..outputs import LOCK_FILE, exclusive
 from ..samplers import SparseSample, check_sampler_spec
 from .config import FIXED_SETTINGS, EvaluationConfig
 from .metrics import coverage, depth_metrics, evaluation_mask, sample_error
@@ -50,6 +49,7 @@ __all__ = [
     "EvaluationJob",
     "FrameEvaluator",
     "exclusive",
+    "LOCK_FILE",
     "evaluate_pending",
     "ResultsStore",
     "RESULTS_FILE",
@@ -58,7 +58,6 @@ __all__ = [
 
 RESULTS_FILE = "results.jsonl"
 CONFIG_FILE = "config.json"
-LOCK_FILE = ".lock"
 
 
 # ----------------------------------------------------------------------------- measures
@@ -236,46 +235,6 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
             if postfix := session.progress():
                 bar.set_postfix(postfix, refresh=False)
     return RunRecords(store.records(), frames, dataset, n_pending)
-
-
-@contextlib.contextmanager
-def exclusive(out: Path) -> Iterator[None]:
-    """Hold the fcntl lock of ``out/.lock`` while the block runs, then remove the file: a
-    second evaluation into ``out`` is refused.
-
-    The kernel drops an fcntl lock when its process ends, however it ends, so a ``.lock`` left
-    by a killed run locks nothing and is reused. The file is removed while still locked; a run
-    that opened it just before then finds, once it holds the lock, that the path names another
-    file (or none) and starts over, so two runs never hold locks on different files.
-    """
-    path = out / LOCK_FILE
-    while True:
-        fh = open(path, "a")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.close()
-            raise ConfigError(
-                f"another evaluation is writing to {out}; wait for it or use another --out"
-            ) from None
-        if _names_file(path, fh):
-            break
-        fh.close()
-    try:
-        yield
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
-        fh.close()
-
-
-def _names_file(path: Path, fh) -> bool:
-    try:
-        named = os.stat(path)
-    except FileNotFoundError:
-        return False
-    held = os.fstat(fh.fileno())
-    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
 
 
 def _check_compatible(config: EvaluationConfig, out: Path, has_results: bool) -> None:
