@@ -289,9 +289,9 @@ def test_poisson_disk_respects_its_minimum_distance(h, w, density, k_frac, seed,
 
 
 def test_poisson_disk_radius_bound_by_hand():
-    # (√(N/(πK)) − 1/√2) / 1.01, at least 1 px: N = 50, K = 1 gives (3.98942280 − 0.70710678)/1.01.
-    assert poisson_disk_radius_bound(50, 1) == pytest.approx(3.24981784, rel=1e-8)
-    assert poisson_disk_radius_bound(400, 4) == pytest.approx(4.88592976, rel=1e-8)
+    # √(N/(πK)) − 1/√2, at least 1 px: N = 50, K = 1 gives 3.98942280 − 0.70710678.
+    assert poisson_disk_radius_bound(50, 1) == pytest.approx(3.28231602, rel=1e-8)
+    assert poisson_disk_radius_bound(400, 4) == pytest.approx(4.93478905, rel=1e-8)
     assert poisson_disk_radius_bound(10, 5) == 1.0
 
 
