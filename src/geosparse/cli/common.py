@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from ..errors import InvalidDepthError
+from ..errors import ConfigError, InvalidDepthError
 from ..intrinsics import Intrinsics
 from ..io import load_depth, load_rgb, takes_scale
 from ..normals import DEFAULT_NORMALS
@@ -21,6 +21,7 @@ __all__ = [
     "depth_scale_for",
     "normal_options",
     "seed",
+    "frame_size",
     "command_outputs",
     "DEPTH_SUFFIXES",
     "PNG",
@@ -103,6 +104,15 @@ def seed(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
     return value
+
+
+def frame_size(text: str) -> tuple[int, int]:
+    """``--size WxH`` (e.g. ``160x120``) as (width, height) pixels; the callers check the range."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--size must look like 160x120, got {text!r}") from None
+    return width, height
 
 
 def command_outputs(args: argparse.Namespace, *inputs: str) -> OutputSet:

@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from ..errors import ConfigError
-from .common import command_outputs, seed
+from .common import command_outputs, frame_size, seed
 from .evaluate import _numbers, split_specs
 
 EXIT_UNITS_FAILED = 1
@@ -35,18 +34,10 @@ def add_parser(subparsers, summary: str) -> None:
     p.set_defaults(func=run)
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ConfigError(f"--size must look like 160x120, got {text!r}") from None
-    return width, height
-
-
 def build_config(args):
     from ..demo import DemoConfig, default_backends
 
-    width, height = _size(args.size)
+    width, height = frame_size(args.size)
     backends = split_specs(args.backend) if args.backend else default_backends()
     return DemoConfig(
         frames=args.frames,

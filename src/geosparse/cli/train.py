@@ -13,7 +13,7 @@ import sys
 
 from ..errors import ConfigError, ModelUnavailableError
 from ..options import parse_value
-from .common import command_outputs, seed
+from .common import command_outputs, frame_size, seed
 
 
 def add_parser(subparsers, summary: str) -> None:
@@ -70,14 +70,6 @@ def _k_range(text: str) -> tuple[int, int]:
         raise ConfigError(f"--k must be N or LOW-HIGH, e.g. 100-500, got {text!r}") from None
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ConfigError(f"--size must look like 160x120, got {text!r}") from None
-    return width, height
-
-
 def _integers(text: str, what: str) -> tuple[int, ...]:
     try:
         return tuple(int(v) for v in text.split(",") if v.strip())
@@ -121,7 +113,7 @@ def build_config(args):
         steps=args.steps,
         minutes=args.minutes,
         batch=args.batch,
-        size=_size(args.size),
+        size=frame_size(args.size),
         scales=_integers(args.scales, "--scales"),
         seed=args.seed,
         device=args.device,

@@ -9,11 +9,33 @@ from dataclasses import asdict, dataclass, field
 from ..errors import ConfigError
 from ..options import format_spec, parse_spec
 
-__all__ = ["EvaluationConfig", "canonical_spec", "config_dict", "SAMPLE_SOURCES", "FIXED_SETTINGS"]
+__all__ = ["EvaluationConfig", "canonical_spec", "check_grid", "config_dict", "SAMPLE_SOURCES", "FIXED_SETTINGS"]
 
 SAMPLE_SOURCES = ("depth", "gt")
 #: Settings that change what a record means; a resumed run must keep them.
 FIXED_SETTINGS = ("dataset", "dataset_options", "sample_from", "exclude_sampled")
+
+
+def check_grid(lists: dict[str, tuple], sample_from: str, limit: int | None) -> None:
+    """Check the settings that a run over a dataset shares (evaluation, sample-dataset).
+
+    ``lists`` maps a setting's name to its values (``ks`` and ``seeds`` among them): each must
+    be non-empty and without repeats; K > 0, seeds ≥ 0, ``sample_from`` one of
+    :data:`SAMPLE_SOURCES`, ``limit`` None or > 0. Raises :class:`ConfigError`.
+    """
+    for what, values in lists.items():
+        if not values:
+            raise ConfigError(f"{what} is empty; give at least one")
+        if len(set(values)) != len(values):
+            raise ConfigError(f"{what} lists a value twice: {list(values)}")
+    if any(k <= 0 for k in lists["ks"]):
+        raise ConfigError(f"every K must be a positive integer, got {list(lists['ks'])}")
+    if any(s < 0 for s in lists["seeds"]):
+        raise ConfigError(f"seeds must be non-negative integers, got {list(lists['seeds'])}")
+    if sample_from not in SAMPLE_SOURCES:
+        raise ConfigError(f"sample_from must be one of {SAMPLE_SOURCES}, got {sample_from!r}")
+    if limit is not None and limit <= 0:
+        raise ConfigError(f"limit must be a positive number of frames, got {limit}")
 
 
 @dataclass
@@ -60,24 +82,10 @@ class EvaluationConfig:
         self.samplers = tuple(canonical_spec(s) for s in self.samplers)
         self.backends = tuple(canonical_spec(b) for b in self.backends)
         self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)
-        for what, values in (
-            ("ks", self.ks),
-            ("samplers", self.samplers),
-            ("backends", self.backends),
-            ("seeds", self.seeds),
-        ):
-            if not values:
-                raise ConfigError(f"{what} is empty; give at least one")
-            if len(set(values)) != len(values):
-                raise ConfigError(f"{what} lists a value twice: {list(values)}")
-        if any(k <= 0 for k in self.ks):
-            raise ConfigError(f"every K must be a positive integer, got {list(self.ks)}")
-        if any(s < 0 for s in self.seeds):
-            raise ConfigError(f"seeds must be non-negative integers, got {list(self.seeds)}")
-        if self.sample_from not in SAMPLE_SOURCES:
-            raise ConfigError(f"sample_from must be one of {SAMPLE_SOURCES}, got {self.sample_from!r}")
-        if self.limit is not None and self.limit <= 0:
-            raise ConfigError(f"limit must be a positive number of frames, got {self.limit}")
+        check_grid(
+            {"ks": self.ks, "samplers": self.samplers, "backends": self.backends, "seeds": self.seeds},
+            self.sample_from, self.limit,
+        )
 
     @property
     def reference_sampler(self) -> str:

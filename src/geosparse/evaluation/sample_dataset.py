@@ -49,7 +49,7 @@ from ..executors import FrameTask, LocalExecutor
 from ..io import atomic_write
 from ..outputs import OutputSet
 from ..samplers import SparseSample, check_sampler_spec
-from .config import SAMPLE_SOURCES, canonical_spec
+from .config import canonical_spec, check_grid
 from .records import sample_entry_problem
 from .resume import changed_settings, read_settings
 from .runner import ResultsStore, _open, _select_frames, exclusive
@@ -92,19 +92,7 @@ class SampleDatasetConfig:
         self.ks = tuple(int(k) for k in self.ks)
         self.seeds = tuple(int(s) for s in self.seeds)
         self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)
-        for what, values in (("ks", self.ks), ("seeds", self.seeds)):
-            if not values:
-                raise ConfigError(f"{what} is empty; give at least one")
-            if len(set(values)) != len(values):
-                raise ConfigError(f"{what} lists a value twice: {list(values)}")
-        if any(k <= 0 for k in self.ks):
-            raise ConfigError(f"every K must be a positive integer, got {list(self.ks)}")
-        if any(s < 0 for s in self.seeds):
-            raise ConfigError(f"seeds must be non-negative integers, got {list(self.seeds)}")
-        if self.sample_from not in SAMPLE_SOURCES:
-            raise ConfigError(f"sample_from must be one of {SAMPLE_SOURCES}, got {self.sample_from!r}")
-        if self.limit is not None and self.limit <= 0:
-            raise ConfigError(f"limit must be a positive number of frames, got {self.limit}")
+        check_grid({"ks": self.ks, "seeds": self.seeds}, self.sample_from, self.limit)
 
     def fixed_settings(self) -> dict:
         return json.loads(json.dumps({name: getattr(self, name) for name in FIXED_SETTINGS}, default=str))
