@@ -18,12 +18,11 @@ from __future__ import annotations
 
 import time
 
-from ..executors import LocalExecutor
 from ..outputs import OutputSet
 from .config import EvaluationConfig
 from .figures import write_figures
 from .report import RUN_FILE, TABLE_FILES, Summary, build_summary, write_run_json, write_tables
-from .runner import EvaluationJob, evaluate_pending, exclusive
+from .runner import EvaluationJob, evaluate_pending, run_folder
 
 __all__ = ["run_evaluation"]
 
@@ -37,15 +36,7 @@ def run_evaluation(config: EvaluationConfig, out_dir, executor=None) -> Summary:
     name summary.csv, summary.md, the figures and run.json.
     """
     started = time.time()
-    outputs = OutputSet()
-    outputs.input(config.dataset_options.get("path"), "dataset path")
-    folder = outputs.folder(out_dir, "output folder")
-    outputs.check()
-    executor = executor or LocalExecutor()
-    # the backends are built (the workers started) before the folder is created; a run that
-    # fails before its first result leaves no folder it created behind
-    with executor.start(EvaluationJob(config)) as session, outputs.commit() as staged, exclusive(staged[folder]):
-        out = staged[folder]
+    with run_folder(EvaluationJob(config), config.dataset_options.get("path"), out_dir, executor) as (session, out):
         run = evaluate_pending(config, out, session)
         executed_on = session.describe()
         session.close()  # the workers are not needed for the report

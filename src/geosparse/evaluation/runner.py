@@ -15,6 +15,7 @@ Per-record measures beyond the depth metrics are functions registered with
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -30,9 +31,9 @@ from tqdm import tqdm
 from ..completion import check_backend_spec, get_backend
 from ..datasets import Frame, open_dataset
 from ..errors import ConfigError, WorkerLostError
-from ..executors import FrameTask
+from ..executors import FrameTask, LocalExecutor
 from ..io import atomic_write
-from ..outputs import LOCK_FILE, exclusive
+from ..outputs import LOCK_FILE, OutputSet, exclusive
 from ..samplers import SparseSample, check_sampler_spec
 from .config import FIXED_SETTINGS, EvaluationConfig
 from .metrics import coverage, depth_metrics, evaluation_mask, sample_error
@@ -49,6 +50,7 @@ __all__ = [
     "EvaluationJob",
     "FrameEvaluator",
     "exclusive",
+    "run_folder",
     "LOCK_FILE",
     "evaluate_pending",
     "ResultsStore",
@@ -235,6 +237,25 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
             if postfix := session.progress():
                 bar.set_postfix(postfix, refresh=False)
     return RunRecords(store.records(), frames, dataset, n_pending)
+
+
+@contextlib.contextmanager
+def run_folder(job, dataset_path, out_dir, executor=None) -> Iterator[tuple[object, Path]]:
+    """Check ``out_dir`` as the output folder of a run over a dataset (not the dataset's own
+    ``dataset_path``, writable; :class:`~geosparse.outputs.OutputSet`), start ``executor``
+    (default :class:`~geosparse.executors.LocalExecutor`) on ``job``, then create the folder and
+    hold its :func:`exclusive` lock; yields the executor session and the folder.
+
+    The workers start before the folder is created, so a run that fails before its first
+    result leaves no folder it created behind.
+    """
+    outputs = OutputSet()
+    outputs.input(dataset_path, "dataset path")
+    folder = outputs.folder(out_dir, "output folder")
+    outputs.check()
+    executor = executor or LocalExecutor()
+    with executor.start(job) as session, outputs.commit() as staged, exclusive(staged[folder]):
+        yield session, staged[folder]
 
 
 def _check_compatible(config: EvaluationConfig, out: Path, has_results: bool) -> None:

@@ -45,14 +45,14 @@ import numpy as np
 from tqdm import tqdm
 
 from ..errors import ConfigError, WorkerLostError
-from ..executors import FrameTask, LocalExecutor
+from ..executors import FrameTask
 from ..io import atomic_write
 from ..outputs import OutputSet
 from ..samplers import SparseSample, check_sampler_spec
 from .config import canonical_spec, check_grid
 from .records import sample_entry_problem
 from .resume import changed_settings, read_settings
-from .runner import ResultsStore, _open, _select_frames, exclusive
+from .runner import ResultsStore, _open, _select_frames, run_folder
 from .units import draw_unit_sample, prepare_frame
 
 __all__ = ["SampleDatasetConfig", "SampleDatasetJob", "sample_dataset", "npz_bytes", "LOG_FILE", "MANIFEST_FILE"]
@@ -211,15 +211,7 @@ class SampleDatasetResult:
 def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> SampleDatasetResult:
     """Write (or complete) the sparse inputs of ``config`` into ``out_dir`` (see the module doc)."""
     started = time.time()
-    outputs = OutputSet()
-    outputs.input(config.dataset_options.get("path"), "dataset path")
-    folder = outputs.folder(out_dir, "output folder")
-    outputs.check()
-    executor = executor or LocalExecutor()
-    # the workers start before the folder is created; a run that fails before its first file
-    # leaves no folder it created behind
-    with executor.start(SampleDatasetJob(config)) as session, outputs.commit() as staged, exclusive(staged[folder]):
-        out = staged[folder]
+    with run_folder(SampleDatasetJob(config), config.dataset_options.get("path"), out_dir, executor) as (session, out):
         log = ResultsStore(out / LOG_FILE, check=sample_entry_problem, kind="sample entry")
         _check_compatible(config, out, bool(log.records()))
         frames = _select_frames(_open(config), config)
