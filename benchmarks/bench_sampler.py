@@ -3,8 +3,9 @@
 For each 640×480 frame (a real Kinect frame from ../shared/data/rgbd when present, and a
 generated synthetic scene) and each thread count (1 and all cores), times every stage of the
 paper's ``geometry`` pipeline: validation, back-projection, normals, reliability, the
-geometry weights (all of those: ``reliability(depth)``), the draw of K = 500, the full
-pipeline (``sample(depth, 500)``), radius-mode normals (ρ = 2 cm), and Open3D's
+geometry weights (all of those: ``reliability(depth)``), the draw of K = 500, the pipeline
+with the whole normal map (weights + draw), the full pipeline as ``sample(depth, 500)`` runs
+it (normals only at the pixels it proposes), radius-mode normals (ρ = 2 cm), and Open3D's
 ``estimate_normals`` (KNN 30 and hybrid radius) on the same points, with the ratios
 Open3D KNN 30 / stage. Medians and minima over the repeats: on a shared machine the minimum
 is the better estimate of the cost, the median of what a run sees.
@@ -41,7 +42,8 @@ STAGES = [
     ("reliability", "cos theta from the normals"),
     ("weights", "reliability(depth): the four above"),
     ("draw", f"weighted draw of K = {K}"),
-    ("pipeline", f"sample(depth, {K}): weights + draw"),
+    ("pipeline_map", "the weights + the draw: the pipeline with the whole normal map"),
+    ("pipeline", f"sample(depth, {K}): normals only at the proposed pixels"),
     ("normals_radius", "estimate_normals, radius 2 cm"),
     ("open3d_knn30", "Open3D estimate_normals, KNN 30"),
     ("open3d_hybrid", "Open3D estimate_normals, hybrid 5 cm / 30"),
@@ -94,6 +96,7 @@ def measure_frame(name: str, depth, intr, repeats: int) -> dict:
     row["reliability"] = timings_ms(lambda: angle_score(normals), repeats)
     row["weights"] = timings_ms(lambda: gs.reliability(depth, intr), repeats)
     row["draw"] = timings_ms(lambda: weighted_without_replacement(score, K, rng), repeats)
+    row["pipeline_map"] = timings_ms(lambda: weighted_without_replacement(gs.reliability(depth, intr), K, rng), repeats)
     row["pipeline"] = timings_ms(lambda: gs.sample(depth, K, intrinsics=intr, rng=rng), repeats)
     row["normals_radius"] = timings_ms(lambda: gs.estimate_normals(depth, intr, radius=0.02), few)
     points = gs.backproject(depth, intr)[depth > 0].astype(np.float64)
@@ -125,8 +128,9 @@ def report(threads: int, rows: list[dict]) -> None:
         for stage, what in STAGES:
             median, minimum = r[stage]
             print(f"  {stage:<16}{median:10.2f}{minimum:9.2f}   {peer[0] / median:10.1f}x  {what}")
-        print(f"  Open3D KNN 30 / full pipeline: {peer[0] / r['pipeline'][0]:.0f}x (medians), "
-              f"{peer[1] / r['pipeline'][1]:.0f}x (minima)")
+        for stage, label in (("pipeline", "full pipeline"), ("pipeline_map", "pipeline with the whole normal map")):
+            print(f"  Open3D KNN 30 / {label}: {peer[0] / r[stage][0]:.0f}x (medians), "
+                  f"{peer[1] / r[stage][1]:.0f}x (minima)")
 
 
 # ----------------------------------------------------------------------------- whole command

@@ -211,13 +211,15 @@ def test_allocate_quotas_respects_capacity_and_is_unbiased():
         allocate_quotas(np.array([1, 2]), 4, rng)
 
 
+@pytest.mark.parametrize("normals_given", [True, False])
 @pytest.mark.parametrize("k", [2, 3])
-def test_weighted_stratified_draws_each_cell_by_reliability(k, serial_numba):
+def test_weighted_stratified_draws_each_cell_by_reliability(k, normals_given, serial_numba):
     # K cells of a 2×3 plane whose cos θ spans 0.083–0.98 (exact, from the plane): one pixel
     # per cell, ∝ cos θ inside the cell. Uniform picks (or a lost weight) change the law
-    # decisively: e.g. 0.75 against 0.5 for the better pixel of the last column.
+    # decisively: e.g. 0.75 against 0.5 for the better pixel of the last column. With the
+    # normals given the cells are drawn from the whole map, without them by proposal.
     depth, intr, cosine = tilted_plane(2, 3)
-    normals = estimate_normals(depth, intr)
+    normals = estimate_normals(depth, intr) if normals_given else None
     row_edges, col_edges = stratified_grid(depth.shape, k)
     cells = cell_of(*np.divmod(np.arange(depth.size), 3), row_edges, col_edges)
     members = [np.flatnonzero(cells == c) for c in range(cells.max() + 1)]

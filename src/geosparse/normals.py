@@ -40,7 +40,7 @@ from .validation import as_depth, check_intrinsics
 
 __all__ = [
     "SurfaceNormals", "estimate_normals", "NormalOptions", "DEFAULT_NORMALS", "DEGENERACY_RATIO", "MAX_RADIUS_M",
-    "check_window_fits",
+    "check_window_fits", "float32_rays",
 ]
 
 #: Largest radius (metres) of radius mode: a neighbourhood a metre across is no longer a patch
@@ -145,10 +145,7 @@ def estimate_normals(
     intr = check_intrinsics(intrinsics, depth)
     options = NormalOptions(window, radius, min_points)
     height, width = depth.shape
-    xn, yn = pixel_rays(height, width, intr)
-    # the rays in float32, as backproject() multiplies them, so that points agree bit for bit
-    xn = np.ascontiguousarray(xn.ravel(), dtype=np.float32)
-    yn = np.ascontiguousarray(yn.ravel(), dtype=np.float32)
+    xn, yn = float32_rays(depth.shape, intr)
     if options.radius is None:
         check_window_fits(options.window, depth.shape)
         ref = _reference_point(depth, xn, yn)
@@ -166,6 +163,15 @@ def estimate_normals(
         kernels[1](*args, bands, *out)
     points, normals, curvature, valid, cosine = out
     return SurfaceNormals(normals, curvature, valid, points, options, cosine)
+
+
+def float32_rays(shape: tuple[int, int], intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """(W,) and (H,) float32 normalised image coordinates (u − cx)/fx and (v − cy)/fy of
+    :func:`~geosparse.backprojection.pixel_rays`: in float32, as backproject() multiplies
+    them, so that the kernels' points agree with it bit for bit."""
+    xn, yn = pixel_rays(*shape, intrinsics)
+    return (np.ascontiguousarray(xn.ravel(), dtype=np.float32),
+            np.ascontiguousarray(yn.ravel(), dtype=np.float32))
 
 
 def check_window_fits(window: int, shape: tuple[int, ...]) -> None:

@@ -3,7 +3,10 @@
 - ``uniform``: K distinct valid pixels, every K-subset equally likely (Marigold-DC's protocol).
 - ``geometry``: K distinct pixels by successive draws without replacement ∝ the reliability
   ``cos^β θ`` (times the optional terms, none by default), with the options of
-  :data:`~geosparse.reliability.ReliabilityOptions`.
+  :data:`~geosparse.reliability.ReliabilityOptions`. With the default kind of reliability
+  the draws are made by rejection from uniform proposals (:mod:`.proposals`), which computes
+  normals only at the proposed pixels; the sample's ``weights`` map is then computed when it
+  is first asked for.
 
 :func:`geometry_weights` is the reliability of a request, shared by every sampler that weights
 by it.
@@ -12,6 +15,7 @@ by it.
 from __future__ import annotations
 
 from dataclasses import fields
+from functools import partial
 from typing import Unpack
 
 import numpy as np
@@ -19,6 +23,7 @@ import numpy as np
 from ..normals import NormalOptions
 from ..reliability import ReliabilityOptions, reliability
 from .draws import uniform_without_replacement, weighted_without_replacement
+from .proposals import proposal_draws, window_options
 from .registry import SampleRequest, register_sampler
 
 __all__ = ["geometry_weights"]
@@ -45,6 +50,13 @@ def _uniform(request: SampleRequest, rng: np.random.Generator):
 def _geometry(request: SampleRequest, rng: np.random.Generator, **options: Unpack[ReliabilityOptions]):
     """The paper's sampler: K distinct pixels drawn without replacement ∝ cos^β θ
     (times the optional reliability terms, none by default)."""
+    window = window_options(request, options)
+    drawn = np.empty(0, dtype=np.int64) if window is None else proposal_draws(request, request.k, rng, window)
+    if drawn.size == request.k:
+        return drawn, partial(geometry_weights, request, **options)
+    # too few accepted proposals (or a reliability that needs the whole map): the rest from the urn
     score = geometry_weights(request, **options)
-    k = request.checked_k(int(np.count_nonzero(score > 0)), "pixels with a positive reliability")
-    return weighted_without_replacement(score, k, rng), score
+    rest = score.copy()
+    rest.ravel()[drawn] = 0
+    k = request.checked_k(drawn.size + int(np.count_nonzero(rest > 0)), "pixels with a positive reliability")
+    return np.concatenate([drawn, weighted_without_replacement(rest, k - drawn.size, rng)]), score

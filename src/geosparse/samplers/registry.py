@@ -5,8 +5,10 @@ by name with :func:`register_sampler`. Its options are its annotated keyword par
 (:mod:`geosparse.options`): :func:`sample` checks the options of a call against them, validates
 the input, calls the sampler and builds the :class:`SparseSample`. ``flat_indices`` index the
 flattened (H·W) image, in the order they were drawn; ``weights`` is the per-pixel (H, W) score
-used, or None. The depth values at the drawn pixels come from the dense map, or, for a sampler
-registered with ``values_from="given"``, from the frame's own sparse points (``given=``).
+used, None, or a function without arguments that computes it (for a sampler that scored only
+the pixels it proposed: the map is computed when the sample's ``weights`` is read). The depth
+values at the drawn pixels come from the dense map, or, for a sampler registered with
+``values_from="given"``, from the frame's own sparse points (``given=``).
 
 This module knows no sampler; the built-in ones register themselves in the modules of
 :mod:`geosparse.samplers`, which imports them all.
@@ -45,15 +47,24 @@ class SparseSample:
     ----------
     depth : (H, W) float32 metres: the input depth at the K drawn pixels, 0 elsewhere.
     rows, cols : (K,) int64 pixel coordinates in draw order.
-    weights : (H, W) float32 per-pixel scores the sampler used, or None (uniform).
+    weights : (H, W) float32 per-pixel scores the sampler used, or None (uniform); a sampler
+        that scored only the pixels it proposed leaves a function here, and the property
+        computes the map when it is first read.
     sampler : the sampler's name.
     """
 
     depth: np.ndarray
     rows: np.ndarray
     cols: np.ndarray
-    weights: np.ndarray | None
+    _weights: np.ndarray | Callable[[], np.ndarray] | None = field(repr=False)
     sampler: str
+
+    @property
+    def weights(self) -> np.ndarray | None:
+        """(H, W) float32 per-pixel scores the sampler used, or None (uniform)."""
+        if callable(self._weights):
+            object.__setattr__(self, "_weights", self._weights())  # computed once, when asked for
+        return self._weights
 
     @property
     def k(self) -> int:

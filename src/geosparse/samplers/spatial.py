@@ -8,7 +8,9 @@
   ∝ reliability (``weight=geometry``), or the most reliable are taken, ties at random
   (``weight=geometry,pick=max``). When K ≤ C every cell receives at most one sample. One
   pass counts the drawable pixels of each cell, a second draws inside the cells that have
-  a quota.
+  a quota. With ``weight=geometry`` and the default kind of reliability the cells are scored
+  only where the counts bind and the draws inside them are made by rejection
+  (:func:`stratified_by_proposal`): the same law, with normals for a few pixels a cell.
 - ``poisson-disk``: blue noise (Xiong et al. 2020) with a guaranteed spacing: **every pair of
   the K pixels is at least r pixels apart**. Pixels are accepted one at a time, each drawn
   uniformly (or ∝ reliability with ``weight=geometry``) among the candidates that are at
@@ -30,22 +32,26 @@ With ``weight=geometry`` both take the options of
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Annotated, Literal, Unpack
 
 import numba
 import numpy as np
 
 from ..errors import ConfigError, NotEnoughPixelsError, Remedy
+from ..normals_at import window_geometry
 from ..options import Range, check_value
 from ..reliability import ReliabilityOptions
 from . import urn
 from .paper import geometry_weights
+from .proposals import CELL_PATIENCE, PROPOSAL_BUDGET, count_positive, draw_in_cells, window_options
 from .registry import SampleRequest, register_sampler
 
 __all__ = [
     "stratified_grid",
     "allocate_quotas",
     "stratified_indices",
+    "stratified_by_proposal",
     "poisson_disk_indices",
     "poisson_disk_radius_bound",
     "poisson_disk_start_radius",
@@ -244,12 +250,57 @@ def stratified_indices(weights: np.ndarray, k: int, rng: np.random.Generator, pi
     return rng.permutation(chosen)
 
 
+def stratified_by_proposal(request: SampleRequest, k: int, rng: np.random.Generator, window: dict) -> np.ndarray | None:
+    """:func:`stratified_indices` ∝ cos^β θ with normals only where needed, or None when the
+    whole map is needed (fewer than ``k`` drawable pixels, or a budget of scored pixels spent).
+
+    The quotas need each cell's count of pixels of positive reliability only where it binds:
+    every cell is scored (in raster order) until ``least`` such pixels are found or none is
+    left, and the quotas are allocated with those counts; if a cell that was not scored to the
+    end got a quota of ``least``, ``least`` doubles and the allocation is made again from the
+    same generator state. The quotas are therefore those of the exact counts, and inside the
+    cells the draws are made by rejection (:func:`.proposals.draw_in_cells`).
+    ``window`` is :func:`.proposals.window_options`' answer.
+    """
+    depth = request.depth
+    frame = window_geometry(depth, request.intrinsics, window["window"], window["min_points"])
+    beta = window["beta"]
+    row_edges, col_edges = stratified_grid(depth.shape, k)
+    sizes = (np.diff(row_edges)[:, None] * np.diff(col_edges)[None, :]).ravel()
+    cache = np.full(depth.size, -1, dtype=np.float32)
+    cursor, found = np.zeros(sizes.size, dtype=np.int64), np.zeros(sizes.size, dtype=np.int64)
+    budget = int(PROPOSAL_BUDGET * depth.size)
+    least = k // sizes.size + 2
+    start = rng.bit_generator.state
+    while True:
+        scored = count_positive(*frame, beta, row_edges, col_edges, least, cursor, found, cache, budget)
+        if scored < 0:
+            return None
+        budget -= scored
+        partly = cursor < sizes
+        if found.sum() < k:
+            if not partly.any():
+                return None
+        else:
+            rng.bit_generator.state = start
+            quota = allocate_quotas(found, k, rng)
+            if not (quota[partly] >= least).any():
+                break
+        least *= 2
+    chosen = draw_in_cells(*frame, beta, row_edges, col_edges, quota, cache, CELL_PATIENCE, rng)
+    return rng.permutation(chosen)
+
+
 @register_sampler("stratified")
 def _stratified(request: SampleRequest, rng: np.random.Generator, *, weight: Weight = "uniform",
                 pick: Literal["random", "max"] = "random", **geometry_options: Unpack[ReliabilityOptions]):
     """K pixels spread over ≈ K equal cells; ``weight=geometry``, ``pick=max`` choose inside cells."""
     if pick == "max" and weight != "geometry":
         raise ConfigError("pick=max takes the most reliable pixel of a cell; it needs weight=geometry")
+    window = window_options(request, geometry_options) if (weight, pick) == ("geometry", "random") else None
+    chosen = None if window is None else stratified_by_proposal(request, request.k, rng, window)
+    if chosen is not None:
+        return chosen, partial(geometry_weights, request, **geometry_options)
     weights = pixel_weights(request, weight, geometry_options)
     drawable, available, what = drawable_weights(request, weights)
     k = request.checked_k(available, what)
