@@ -10,10 +10,18 @@ from hypothesis import strategies as st
 
 import geosparse as gs
 from geosparse.errors import NotEnoughPixelsError
-from geosparse.normals_at import view_cosine_at
+from geosparse.normals_at import cosine_of_pixel, pixel_scratch, view_cosine_at, window_geometry
 from geosparse.reliability import DEFAULT_BETA
-from geosparse.samplers.spatial import cell_of, stratified_grid
+from geosparse.samplers.spatial import (
+    _throw_darts,
+    cell_of,
+    poisson_disk_radius_bound,
+    poisson_disk_start_radius,
+    stratified_grid,
+)
+from geosparse.validation import as_depth
 
+from . import reference_samplers
 from .conftest import render_sphere, small_intrinsics
 from .exact_laws import fit_p_value, successive_draw_law, tilted_plane
 
@@ -42,6 +50,11 @@ def test_cosine_at_a_pixel_is_the_whole_image_estimate(seed, shape, holes, windo
     cosine = view_cosine_at(depth, intr, pixels, window=window, min_points=min_points)
     np.testing.assert_array_equal(cosine > 0, full.valid.ravel()[pixels])
     np.testing.assert_allclose(cosine, full.view_cosine().ravel()[pixels], rtol=0, atol=2e-6)
+    # one pixel at a time (the Poisson-disk draws): the same
+    frame, scratch = window_geometry(as_depth(depth, allow_nonfinite=True), intr, window, min_points), pixel_scratch()
+    single = np.array([cosine_of_pixel(*frame, int(p), scratch) for p in pixels[:64]], np.float32)
+    np.testing.assert_array_equal(single > 0, full.valid.ravel()[pixels[:64]])
+    np.testing.assert_allclose(single, full.view_cosine().ravel()[pixels[:64]], rtol=0, atol=2e-6)
 
 
 def test_cosine_at_rejects_pixels_outside_the_image():
@@ -156,3 +169,68 @@ def test_stratified_by_proposal_is_reproducible_and_one_per_cell():
     assert (s.weights[s.rows, s.cols] > 0).all()
     row_edges, col_edges = stratified_grid(depth.shape, 40)
     assert np.bincount(cell_of(s.rows, s.cols, row_edges, col_edges)).max() == 1
+
+
+def relaxation_law_of_sets(weights, k, n):
+    """Exact law of the sorted set drawn by the relaxation with the radii of N = ``n``."""
+    law = reference_samplers.relaxation_law(
+        weights, k, poisson_disk_start_radius(weights.shape, n, k) ** 2, poisson_disk_radius_bound(n, k) ** 2
+    )
+    sets: dict[tuple, float] = {}
+    for (flat, _), p in law.items():
+        sets[flat] = sets.get(flat, 0.0) + p
+    return law, sets
+
+
+@pytest.mark.parametrize("beta", [None, 2.0])
+def test_poisson_disk_by_proposal_follows_the_relaxation_law(beta):
+    # The 2×3 plane (cos θ exact), K = 3: maximal sets at the start radius mixed with sets after
+    # one or two shrinks; every pixel is scored only when drawn and kept with probability cos^β.
+    depth, intr, cosine = tilted_plane(2, 3)
+    b = DEFAULT_BETA if beta is None else beta
+    _, law = relaxation_law_of_sets(cosine**b, 3, 6)
+    spec = "poisson-disk:weight=geometry" + ("" if beta is None else f",beta={beta}")
+    rng = np.random.default_rng(21)
+    draws = []
+    for _ in range(4000):
+        s = gs.sample(depth, 3, sampler=spec, intrinsics=intr, rng=rng)
+        assert callable(s._weights)
+        draws.append(tuple(sorted(s.rows * 3 + s.cols)))
+    assert fit_p_value(draws, law) > 1e-3
+
+
+def test_poisson_disk_rounds_that_reopen_only_pixels_of_weight_zero_jump_as_the_weights_do():
+    # A 4×6 checkerboard of the tilted plane: the 12 pixels between have no depth but enter
+    # the urn with the bound 1 (they score 0 when drawn). Covered by accepted pixels and let in
+    # again by a shrink, they must leave the law of (set, final radius) as the known weights
+    # give it: a reopening that lets in only them lets in nothing, and r jumps to the largest
+    # distance below (shrinking on instead gives radii the law does not have, e.g. r² = 3.38).
+    h, w, k = 4, 6, 3
+    depth, intr, cosine = tilted_plane(h, w, focal=3.0)
+    board = np.add.outer(np.arange(h), np.arange(w)) % 2 == 0
+    depth = np.where(board, depth, 0).astype(np.float32)
+    law, _ = relaxation_law_of_sets(np.where(board, cosine, 0), k, h * w)
+    law = {(flat, round(r2, 9)): p for (flat, r2), p in law.items()}
+    assert len({r2 for _, r2 in law}) == 2
+    frame = window_geometry(depth, intr, 5, 5)
+    rng = np.random.default_rng(1)
+    draws = []
+    for _ in range(4000):
+        envelope, score = np.ones(h * w, np.float32), np.full(h * w, -1, np.float32)
+        flat, radius = _throw_darts(envelope, score, frame, 1.0, depth.shape, h * w, k, rng, None)
+        draws.append((tuple(sorted(flat)), round(radius**2, 9)))
+    assert fit_p_value(draws, law) > 1e-3
+
+
+@pytest.mark.parametrize("normals_given", [True, False])
+def test_poisson_disk_by_proposal_refuses_and_allows_fewer_like_the_whole_map(normals_given):
+    depth, intr, _, flat = embedded_plane()
+    normals = gs.estimate_normals(depth, intr) if normals_given else None
+    with pytest.raises(NotEnoughPixelsError, match="only 6 pixels with a positive reliability"):
+        gs.sample(depth, 7, sampler="poisson-disk:weight=geometry", intrinsics=intr, normals=normals, seed=0)
+    s = gs.sample(depth, 7, sampler="poisson-disk:weight=geometry", intrinsics=intr, normals=normals, seed=0,
+                  allow_fewer=True)
+    assert sorted(s.rows * depth.shape[1] + s.cols) == sorted(flat)
+    with pytest.raises(NotEnoughPixelsError, match="fit at min_distance=3"):
+        gs.sample(depth, 3, sampler="poisson-disk:weight=geometry,min_distance=3", intrinsics=intr,
+                  normals=normals, seed=0)

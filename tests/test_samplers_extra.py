@@ -343,13 +343,14 @@ def dart_throwing(order, k: int, radius: float, width: int) -> tuple[int, ...]:
     return tuple(accepted)
 
 
-@pytest.mark.parametrize("weight", ["uniform", "geometry"])
-def test_poisson_disk_at_a_fixed_distance_follows_its_visiting_order(weight, serial_numba):
+@pytest.mark.parametrize(("weight", "normals_given"), [("uniform", True), ("geometry", True), ("geometry", False)])
+def test_poisson_disk_at_a_fixed_distance_follows_its_visiting_order(weight, normals_given, serial_numba):
     # On a 2×3 plane (cos θ 0.083–0.98, exact) with r = 2, the accepted pixels are those of dart
     # throwing in a visiting order of successive draws ∝ weight; the exact law enumerates all
     # 720 orders. A middle-column pixel has no partner 2 px away, so some draws give 1 pixel.
+    # Without the normals the weighted draws score pixels as they are drawn (by proposal).
     depth, intr, cosine = tilted_plane(2, 3)
-    normals = estimate_normals(depth, intr)
+    normals = estimate_normals(depth, intr) if normals_given else None
     weights = cosine if weight == "geometry" else np.ones_like(cosine)
     law = law_of(lambda order: dart_throwing(order, 2, 2.0, 3), weights)
     spec = f"poisson-disk:weight={weight},min_distance=2"

@@ -23,17 +23,24 @@ from .normals import (
     _PX,
     _PY,
     _PZ,
+    _ROOT_STEPS,
+    _ROOT_TOLERANCE,
     _SCRATCH32_ROWS,
     _SCRATCH_ROWS,
+    _halley_step,
     _moments,
+    _newton_polish,
+    _normalised_covariance,
+    _oriented_normal,
     _reference_point,
     _solve_chunk,
+    _trigonometric_root,
     check_window_fits,
     float32_rays,
 )
 from .validation import as_depth, check_intrinsics
 
-__all__ = ["view_cosine_at", "window_geometry", "cosines_at"]
+__all__ = ["view_cosine_at", "window_geometry", "cosines_at", "cosine_of_pixel", "pixel_scratch"]
 
 
 def window_geometry(depth: np.ndarray, intrinsics, window: int, min_points: int) -> tuple:
@@ -70,6 +77,37 @@ def _load_pixel(depth, xn, yn, half, ref, v, u, lane, s):
     s[_PX * _CHUNK + lane] = xn[u] * z
     s[_PY * _CHUNK + lane] = yn[v] * z
     s[_PZ * _CHUNK + lane] = z
+
+
+@numba.njit(cache=True)
+def pixel_scratch():
+    """The float64 working memory :func:`cosine_of_pixel` takes (one per caller, reused)."""
+    return np.empty(_SCRATCH_ROWS * _CHUNK)
+
+
+@numba.njit(**_JIT)
+def cosine_of_pixel(depth, xn, yn, half, min_points, ref, flat, s):
+    """float32 view cosine of one flat pixel (0 where it gets no normal), for a caller that
+    needs pixels one at a time: the per-lane steps of the chunk solver on lane 0 of the
+    :func:`pixel_scratch` ``s``."""
+    width = depth.shape[1]
+    _load_pixel(depth, xn, yn, half, ref, flat // width, flat % width, 0, s)
+    a00, a01, a02, a11, a12, a22, c2, det, spread = _normalised_covariance(
+        s[0], s[_CHUNK], s[2 * _CHUNK], s[3 * _CHUNK], s[4 * _CHUNK], s[5 * _CHUNK], s[6 * _CHUNK],
+        s[7 * _CHUNK], s[8 * _CHUNK], s[9 * _CHUNK],
+    )
+    px, py, pz = s[_PX * _CHUNK], s[_PY * _CHUNK], s[_PZ * _CHUNK]
+    usable = spread & (s[0] >= min_points) & (pz > 0.0)
+    c2_32, det_32 = np.float32(c2), np.float32(det)
+    lam32, step = np.float32(0.0), np.float32(0.0)
+    for _ in range(_ROOT_STEPS):
+        step = _halley_step(lam32, c2_32, det_32)
+        lam32 -= step
+    positive = det > 0.0
+    lam = _newton_polish(np.float64(lam32), c2, det) if positive else 0.0
+    if positive and -step > _ROOT_TOLERANCE and usable:
+        lam = _trigonometric_root(c2, det)
+    return np.float32(_oriented_normal(a00, a01, a02, a11, a12, a22, c2, lam, usable, px, py, pz)[4])
 
 
 @numba.njit(**_JIT)

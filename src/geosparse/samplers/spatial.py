@@ -23,7 +23,10 @@
   the drawable pixels (a maximal set of radius r covers every candidate with disks of at
   most π(r + 1/√2)² pixels, so it has ≥ K pixels whenever that is ≤ N/K, and r never
   shrinks below that). ``min_distance=r`` fixes r instead (plain dart throwing, which may
-  give fewer than K).
+  give fewer than K). With ``weight=geometry`` N is the number of pixels with depth, which
+  is known without scoring them (on the real frames it exceeds the pixels of positive
+  reliability by at most 4 in 285 001), and with the default kind of reliability each pixel
+  is scored only when it is drawn (:func:`poisson_disk_by_proposal`).
 
 With ``weight=geometry`` both take the options of
 :data:`~geosparse.reliability.ReliabilityOptions` (β, neighbourhood, optional terms).
@@ -39,7 +42,7 @@ import numba
 import numpy as np
 
 from ..errors import ConfigError, NotEnoughPixelsError, Remedy
-from ..normals_at import window_geometry
+from ..normals_at import cosine_of_pixel, pixel_scratch, window_geometry
 from ..options import Range, check_value
 from ..reliability import ReliabilityOptions
 from . import urn
@@ -53,6 +56,7 @@ __all__ = [
     "stratified_indices",
     "stratified_by_proposal",
     "poisson_disk_indices",
+    "poisson_disk_by_proposal",
     "poisson_disk_radius_bound",
     "poisson_disk_start_radius",
     "RECOMMENDED_SAMPLER",
@@ -374,36 +378,81 @@ def _reopen(state, weights, nearest, r2) -> tuple[int, int]:
 
 
 @numba.njit(cache=True)
-def _relaxed_dart_throwing(weights, width, k, r2, r2_floor, relax, shrink_least, shrink_most, rng):
-    """Up to ``k`` flat indices of positive ``weights`` (flat), pairwise ≥ √r2 apart, in
-    acceptance order, and the final r². Each pixel is drawn ∝ weight among the positive ones
-    at least √r2 from all accepted; with ``relax``, a maximal set of fewer than k shrinks r²
-    (never below ``r2_floor``) and the throwing goes on."""
-    state = urn.new_urn(weights)
-    nearest = np.full(weights.size, np.iinfo(np.int32).max, dtype=np.int32)
+def _score_of(frame, beta, i, scratch):
+    depth, xn, yn, half, min_points, ref = frame
+    return cosine_of_pixel(depth, xn, yn, half, min_points, ref, i, scratch) ** np.float32(beta)
+
+
+@numba.njit(cache=True)
+def _kept(state, envelope, score, frame, beta, i, scratch, rng) -> bool:
+    """Whether the drawn pixel ``i`` is accepted: always where its live weight is its score,
+    else with probability score / live weight (scored now if ``score`` does not hold it yet),
+    and a rejected pixel's weight becomes its score."""
+    w = score[i]
+    if w < 0:
+        w = _score_of(frame, beta, i, scratch)
+        score[i] = w
+    bound = state[0][i]
+    if not w < bound or rng.random() * bound < w:
+        return True
+    envelope[i] = w
+    urn.set_weight(state, i, w)
+    return False
+
+
+@numba.njit(cache=True)
+def _relaxed_dart_throwing(envelope, score, frame, beta, width, k, r2, r2_floor, relax, shrink_least, shrink_most,
+                           rng):
+    """Up to ``k`` flat indices of positive weight, pairwise ≥ √r2 apart, in acceptance order,
+    and the final r². Each pixel is drawn ∝ weight among the positive ones at least √r2 from
+    all accepted; with ``relax``, a maximal set of fewer than k shrinks r² (never below
+    ``r2_floor`` by a shrink step) and the throwing goes on.
+
+    The weights are known where ``score`` ≥ 0 (then ``envelope`` holds them: pass the weights
+    as both); elsewhere ``envelope`` is an upper bound and a drawn pixel is scored by
+    ``frame`` (:func:`~geosparse.normals_at.window_geometry`) and ``beta``, and kept by
+    rejection (:func:`_kept`). A round ends when no pixel of positive weight is open, as with
+    the weights themselves; a reopening that let in only pixels of weight 0 accepts nothing and
+    is treated as the reopening that lets in none (a jump to the largest distance below)."""
+    state = urn.new_urn(envelope)
+    scratch = pixel_scratch()
+    nearest = np.full(envelope.size, np.iinfo(np.int32).max, dtype=np.int32)
     in_urn = np.count_nonzero(state[0])
     accepted = np.empty(k, dtype=np.int64)
     count = 0
+    reopened = False
     while True:
+        start = count
         while count < k and in_urn > 0:
             i = urn.draw(state, rng.random())
             if i < 0:  # missed by rounding (or sums a few ulps off 0): exact sums, new uniform
                 urn.fill(state)
+                continue
+            if not _kept(state, envelope, score, frame, beta, i, scratch, rng):
+                in_urn -= state[0][i] == 0
                 continue
             accepted[count] = i
             count += 1
             in_urn -= _cover(state, nearest, i, r2, width)
         if count == k or not relax:
             break
-        factor = min(shrink_most, max(shrink_least, math.sqrt(count / k)))
-        r2 = max(r2_floor, r2 * factor * factor)
-        in_urn, farthest = _reopen(state, weights, nearest, r2)
-        if in_urn == 0:
+        # a reopening that let in only pixels of weight 0 let in no pixel, as far as the law goes
+        jammed = reopened and count == start
+        if not jammed:
+            factor = min(shrink_most, max(shrink_least, math.sqrt(count / k)))
+            r2 = max(min(r2_floor, r2), r2 * factor * factor)
+            in_urn, farthest = _reopen(state, envelope, nearest, r2)
+            jammed = in_urn == 0
+        if jammed:
+            # farthest over the bounds: a pixel of unknown weight 0 beyond the drawable ones only
+            # lets in itself, is rejected, and the next jump goes on from where the weights would
+            in_urn, farthest = _reopen(state, envelope, nearest, r2)
             if farthest == 0:
                 break  # every drawable pixel is accepted
             # no squared pixel distance lies in [r2, old r2): go straight to the largest one below
             r2 = float(farthest)
-            in_urn, _ = _reopen(state, weights, nearest, r2)
+            in_urn, _ = _reopen(state, envelope, nearest, r2)
+        reopened = True
     return accepted[:count], r2
 
 
@@ -425,6 +474,8 @@ def poisson_disk_indices(
     k: int,
     rng: np.random.Generator,
     min_distance: float | None = None,
+    *,
+    schedule_pixels: int | None = None,
 ) -> tuple[np.ndarray, float]:
     """Blue-noise choice of ``k`` pixels of positive ``weights`` with a guaranteed pair distance.
 
@@ -442,6 +493,9 @@ def poisson_disk_indices(
     weights : (H, W) non-negative weights (the valid mask as uint8 for uniform draws).
     min_distance : fixed radius r in pixels; None = the relaxation above, which always
         reaches k when k ≤ the number of positive weights.
+    schedule_pixels : the N of the radii (default: the number of positive weights); the
+        geometry-weighted sampler gives the pixels with depth, which it knows without scoring
+        them.
 
     Returns
     -------
@@ -451,18 +505,29 @@ def poisson_disk_indices(
     if k == 0:
         return np.empty(0, dtype=np.int64), math.inf
     weights = np.ascontiguousarray(weights)
-    height, width = weights.shape
+    n_candidates = int(np.count_nonzero(weights > 0)) if schedule_pixels is None else int(schedule_pixels)
+    flat = weights.ravel()
+    return _throw_darts(flat, flat, _NO_FRAME, 1.0, weights.shape, n_candidates, k, rng, min_distance)
+
+
+#: The frame of a throw whose weights are all known (nothing is scored).
+_NO_FRAME = (np.zeros((1, 1), np.float32), np.zeros(1, np.float32), np.zeros(1, np.float32), 0, 0, np.zeros(3))
+
+
+def _throw_darts(envelope, score, frame, beta, shape, n_candidates, k, rng, min_distance):
+    """:func:`poisson_disk_indices` over flat ``envelope`` and ``score``
+    (:func:`_relaxed_dart_throwing`), with the radii of N = ``n_candidates``."""
+    height, width = shape
     if height * height + width * width >= 2**31:
         raise ConfigError(f"poisson-disk keeps squared pixel distances in int32; {width}x{height} is too large")
-    n_candidates = int(np.count_nonzero(weights > 0))
     if min_distance is not None:
         radius = check_value(min_distance, MinDistance, "min_distance")
         floor = radius
     else:
-        radius = poisson_disk_start_radius(weights.shape, n_candidates, k)
+        radius = poisson_disk_start_radius(shape, n_candidates, k)
         floor = poisson_disk_radius_bound(n_candidates, k)
     flat, r2 = _relaxed_dart_throwing(
-        weights.ravel(), width, int(k), radius * radius, floor * floor, min_distance is None,
+        envelope, score, frame, float(beta), width, int(k), radius * radius, floor * floor, min_distance is None,
         SHRINK_LEAST, SHRINK_MOST, rng,
     )
     if k == 1 and min_distance is None:
@@ -470,14 +535,39 @@ def poisson_disk_indices(
     return flat, math.sqrt(r2)
 
 
+def poisson_disk_by_proposal(request: SampleRequest, k: int, rng: np.random.Generator, window: dict,
+                             min_distance: float | None = None) -> tuple[np.ndarray, float]:
+    """:func:`poisson_disk_indices` ∝ cos^β θ with normals only for the pixels drawn: every
+    pixel with depth enters the urn with the bound 1 and is scored when it is drawn (kept with
+    probability cos^β θ, else its weight becomes that); N of the radii = the pixels with depth.
+    ``window`` is :func:`.proposals.window_options`' answer."""
+    depth = request.depth
+    frame = window_geometry(depth, request.intrinsics, window["window"], window["min_points"])
+    envelope = request.valid.astype(np.float32).ravel()
+    score = np.full(depth.size, -1, dtype=np.float32)
+    return _throw_darts(envelope, score, frame, window["beta"], depth.shape, int(np.count_nonzero(envelope)), k,
+                        rng, min_distance)
+
+
 @register_sampler("poisson-disk")
 def _poisson_disk(request: SampleRequest, rng: np.random.Generator, *, weight: Weight = "uniform",
                   min_distance: MinDistance | None = None, **geometry_options: Unpack[ReliabilityOptions]):
     """K blue-noise pixels, all pairs ≥ r apart; ``weight=geometry`` draws reliable pixels first."""
+    window = window_options(request, geometry_options) if weight == "geometry" else None
+    if window is not None:
+        start = rng.bit_generator.state
+        flat, radius = poisson_disk_by_proposal(request, request.k, rng, window, min_distance)
+        if flat.size == request.k:
+            return flat, partial(geometry_weights, request, **geometry_options)
+        if min_distance is None:  # fewer than K drawable pixels (no chance in it): the whole map decides
+            rng.bit_generator.state = start
+            window = None
     weights = pixel_weights(request, weight, geometry_options)
     drawable, available, what = drawable_weights(request, weights)
     k = request.checked_k(available, what)
-    flat, radius = poisson_disk_indices(drawable, k, rng, min_distance)
+    if window is None:
+        schedule = None if weights is None else int(np.count_nonzero(request.valid))
+        flat, radius = poisson_disk_indices(drawable, k, rng, min_distance, schedule_pixels=schedule)
     if flat.size < k and not request.allow_fewer:
         raise NotEnoughPixelsError(
             f"only {flat.size} of k={k} pixels fit at min_distance={radius:g} px; "

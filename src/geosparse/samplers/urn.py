@@ -28,7 +28,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["BLOCK", "GROUP", "MISSED", "EMPTY", "new_urn", "fill", "draw", "take_out", "successive_draws"]
+__all__ = ["BLOCK", "GROUP", "MISSED", "EMPTY", "new_urn", "fill", "draw", "take_out", "set_weight", "successive_draws"]
 
 #: Indices per block and blocks per group: 64 × 64 = 4096 indices a group, ≈ 75 groups at VGA.
 BLOCK = 64
@@ -135,7 +135,13 @@ def draw(urn, u: float) -> int:
 @numba.njit(cache=True)
 def take_out(urn, i: int) -> None:
     """Take the index ``i`` out of the urn."""
-    urn[0][i] = 0
+    set_weight(urn, i, 0)
+
+
+@numba.njit(cache=True)
+def set_weight(urn, i: int, weight) -> None:
+    """Give the index ``i`` the live weight ``weight`` (0 takes it out)."""
+    urn[0][i] = weight
     refresh_blocks(urn, i // BLOCK, i // BLOCK)
     refresh_groups(urn, i // (BLOCK * GROUP), i // (BLOCK * GROUP))
 
