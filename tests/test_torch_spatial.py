@@ -158,6 +158,25 @@ def test_poisson_disk_follows_the_relaxation_law(h, w, k):
     assert fit_p_value(draws, law) > 1e-3
 
 
+@pytest.mark.parametrize("parallel", [True, False])
+def test_poisson_disk_takes_its_radii_from_the_pixels_it_is_told(parallel):
+    # A checkerboard of weights on 4×6 with the radii of N = 24 (all pixels, as the geometry
+    # sampler counts the pixels with depth) rather than the 12 positive weights: the law of
+    # (set, final radius) of those radii, not of the default ones.
+    h, w, k = 4, 6, 3
+    board = np.add.outer(np.arange(h), np.arange(w)) % 2 == 0
+    weights = np.where(board, (1 + np.arange(h * w) % 5).reshape(h, w) / 5, 0)
+    law = reference_samplers.relaxation_law(
+        weights, k, poisson_disk_start_radius((h, w), h * w, k) ** 2, poisson_disk_radius_bound(h * w, k) ** 2
+    )
+    law = {(flat, round(r2, 9)): p for (flat, r2), p in law.items()}
+    batch = torch.from_numpy(weights).expand(2000, h, w)
+    indices, radius = spatial.poisson_disk_draws(batch, k, torch.Generator().manual_seed(3), parallel=parallel,
+                                                 schedule_pixels=[h * w] * 2000)
+    draws = [(tuple(sorted(row)), round(r * r, 9)) for row, r in zip(indices.tolist(), radius.tolist(), strict=True)]
+    assert fit_p_value(draws, law) > 1e-3
+
+
 def test_poisson_disk_at_a_fixed_distance_follows_dart_throwing():
     # Fixed r = 2 on the 2×3 plane (cos θ 0.083–0.98): the accepted pixels of dart throwing in
     # an order of successive draws ∝ cos θ, and their order; as the NumPy sampler's test.

@@ -185,7 +185,9 @@ def sample(
     if name == "stratified":
         indices = stratified_draws(draw_from, int(k), generator, parallel)
     elif name == "poisson-disk":
-        indices, radius = poisson_disk_draws(draw_from, int(k), generator, min_distance, parallel)
+        # with geometry weights the radii come from the pixels with depth, as in the NumPy sampler
+        schedule = None if weights is None else (depth > 0).flatten(1).sum(dim=1).tolist()
+        indices, radius = poisson_disk_draws(draw_from, int(k), generator, min_distance, parallel, schedule)
     else:
         indices = weighted_without_replacement(draw_from.flatten(1), int(k), generator)
     flat = depth.flatten(1)

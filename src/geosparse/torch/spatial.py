@@ -259,7 +259,8 @@ def _stamp(live, nearest, b, y, x, r2, dy, dx, d2, side, height, width) -> None:
 
 
 def poisson_disk_draws(
-    weights: torch.Tensor, k: int, generator=None, min_distance: float | None = None, parallel: bool | None = None
+    weights: torch.Tensor, k: int, generator=None, min_distance: float | None = None, parallel: bool | None = None,
+    schedule_pixels: list[int] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, K) int64 flat pixel indices in acceptance order and (B,) float64 radii: the
     Poisson-disk sampler (relaxation dart throwing) for every sample of a batch.
@@ -270,17 +271,20 @@ def poisson_disk_draws(
         sampler's relaxation, which always reaches K.
     parallel : rounds of tensor operations for the whole batch (default on CUDA), or False
         for the NumPy kernel sample by sample (default on CPU).
+    schedule_pixels : (B,) the N of each sample's radii (default: its positive weights), as
+        :func:`~geosparse.samplers.spatial.poisson_disk_indices` takes it.
     All pixels of a sample are pairwise ≥ its radius apart.
     """
     batch, h, w = weights.shape
     available = _check_available(weights, k).tolist()
+    schedule = available if schedule_pixels is None else [int(n) for n in schedule_pixels]
     if not _use_rounds(parallel, weights):
-        return _poisson_disk_by_kernel(weights, k, generator, min_distance)
+        return _poisson_disk_by_kernel(weights, k, generator, min_distance, schedule)
     flat = weights.flatten(1)
     positive = flat > 0
     if min_distance is None:
-        radius = [poisson_disk_start_radius((h, w), n, k) for n in available]
-        floor2 = [poisson_disk_radius_bound(n, k) ** 2 for n in available]
+        radius = [poisson_disk_start_radius((h, w), n, k) for n in schedule]
+        floor2 = [poisson_disk_radius_bound(n, k) ** 2 for n in schedule]
     else:
         radius, floor2 = [float(min_distance)] * batch, [float(min_distance) ** 2] * batch
     r2 = [r * r for r in radius]
@@ -316,11 +320,12 @@ def poisson_disk_draws(
     return indices, radii.to(weights.device)
 
 
-def _poisson_disk_by_kernel(weights, k, generator, min_distance):
+def _poisson_disk_by_kernel(weights, k, generator, min_distance, schedule):
     rngs = _numpy_generators(weights.shape[0], generator, weights.device)
     rows, radii = [], []
     for b, rng in enumerate(rngs):
-        flat, radius = poisson_disk_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rng, min_distance)
+        flat, radius = poisson_disk_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rng, min_distance,
+                                            schedule_pixels=schedule[b])
         if flat.size < k:
             raise NotEnoughPixelsError(
                 f"only {flat.size} of k={k} pixels of sample {b} fit at min_distance={min_distance:g} px; "
