@@ -312,10 +312,25 @@ def _stratified(request: SampleRequest, rng: np.random.Generator, *, weight: Wei
 
 
 # ----------------------------------------------------------------------------- Poisson disk
+@numba.njit(cache=True)
+def _disk_spans(r2):
+    """(reach + 1,) int64: for each row offset dy, the largest column offset s with
+    dy² + s² < r2 (−1 where there is none): the open disk of squared radius r2, row by row."""
+    reach = int(math.sqrt(r2))
+    spans = np.empty(reach + 1, dtype=np.int64)
+    for dy in range(reach + 1):
+        span = int(math.sqrt(max(r2 - dy * dy, 0.0)))
+        while span >= 0 and dy * dy + span * span >= r2:
+            span -= 1
+        spans[dy] = span
+    return spans
+
+
 @numba.njit(cache=True, fastmath={"reassoc", "nsz"})
-def _cover(state, nearest, i, r2, width) -> int:
-    """Take out of the urn every pixel closer than √r2 to pixel ``i`` (``i`` included) and
-    lower their ``nearest`` squared distances to it; returns how many were in the urn.
+def _cover(state, nearest, i, spans, width) -> int:
+    """Take out of the urn every pixel of the disk ``spans`` (:func:`_disk_spans`) around
+    pixel ``i`` (``i`` included) and lower their ``nearest`` squared distances to it; returns
+    how many were in the urn.
 
     The urn's block and group sums lose the weights taken out by subtraction, row segment by
     row segment (recomputing the blocks, or calling a function per row, costs more than the
@@ -323,13 +338,11 @@ def _cover(state, nearest, i, r2, width) -> int:
     live, block_sum, group_sum = state
     height = nearest.size // width
     y, x = i // width, i % width
-    reach = int(math.sqrt(r2))
+    reach = spans.size - 1
     removed = 0
     for yy in range(max(0, y - reach), min(height, y + reach + 1)):
         dy2 = (yy - y) * (yy - y)
-        span = int(math.sqrt(max(r2 - dy2, 0.0)))
-        while span >= 0 and dy2 + span * span >= r2:
-            span -= 1
+        span = spans[abs(yy - y)]
         if span < 0:
             continue
         first, last = yy * width + max(0, x - span), yy * width + min(width - 1, x + span)
@@ -340,13 +353,16 @@ def _cover(state, nearest, i, r2, width) -> int:
             b = start // urn.BLOCK
             stop = min(last, (b + 1) * urn.BLOCK - 1)
             lost = 0.0
-            for j in range(start, stop + 1):
-                dx = offset + np.int32(j - first)
-                nearest[j] = min(nearest[j], base + dx * dx)
-                w = live[j]
+            # views indexed from 0: the compiler then knows no index is negative (no wraparound)
+            near, weights = nearest[start : stop + 1], live[start : stop + 1]
+            dx0 = offset + np.int32(start - first)
+            for j in range(stop + 1 - start):
+                dx = dx0 + np.int32(j)
+                near[j] = min(near[j], base + dx * dx)
+                w = weights[j]
                 lost += np.float64(w)
                 removed += w > 0
-                live[j] = 0
+                weights[j] = 0
             block_sum[b] -= lost
             group_sum[b // urn.GROUP] -= lost
             start = stop + 1
@@ -359,19 +375,23 @@ def _reopen(state, weights, nearest, r2) -> tuple[int, int]:
     pixels; returns how many there are, and the largest ``nearest`` of a positive pixel."""
     live, block_sum, group_sum = state
     count = 0
-    farthest = 0
+    farthest = np.int32(0)
+    # integer squared distances: d2 ≥ r2 exactly when d2 ≥ ⌈r2⌉
+    threshold = np.int32(min(math.ceil(r2), np.iinfo(np.int32).max))
     for b in range(block_sum.size):
+        lo, hi = b * urn.BLOCK, min(live.size, (b + 1) * urn.BLOCK)
+        block_weights, block_nearest, block_live = weights[lo:hi], nearest[lo:hi], live[lo:hi]
         total = 0.0
-        for j in range(b * urn.BLOCK, min(live.size, (b + 1) * urn.BLOCK)):
-            w = weights[j]
-            d2 = nearest[j]
+        for j in range(hi - lo):
+            w = block_weights[j]
+            d2 = block_nearest[j]
             positive = w > 0
-            is_open = positive & (d2 >= r2)
+            is_open = positive & (d2 >= threshold)
             w = w if is_open else 0
-            live[j] = w
+            block_live[j] = w
             total += np.float64(w)
             count += is_open
-            farthest = max(farthest, d2 if positive else 0)
+            farthest = max(farthest, d2 if positive else np.int32(0))
         block_sum[b] = total
     urn.refresh_groups(state, 0, group_sum.size - 1)
     return count, farthest
@@ -422,6 +442,7 @@ def _relaxed_dart_throwing(envelope, score, frame, beta, width, k, r2, r2_floor,
     count = 0
     reopened = False
     while True:
+        spans = _disk_spans(r2)
         start = count
         while count < k and in_urn > 0:
             i = urn.draw(state, rng.random())
@@ -433,7 +454,7 @@ def _relaxed_dart_throwing(envelope, score, frame, beta, width, k, r2, r2_floor,
                 continue
             accepted[count] = i
             count += 1
-            in_urn -= _cover(state, nearest, i, r2, width)
+            in_urn -= _cover(state, nearest, i, spans, width)
         if count == k or not relax:
             break
         # a reopening that let in only pixels of weight 0 let in no pixel, as far as the law goes
