@@ -399,6 +399,7 @@ def _reopen(state, weights, nearest, r2) -> tuple[int, int]:
 
 @numba.njit(cache=True)
 def _score_of(frame, beta, i, scratch):
+    """cos^β θ of flat pixel ``i`` of the frame (:func:`~geosparse.normals_at.window_geometry`)."""
     depth, xn, yn, half, min_points, ref = frame
     return cosine_of_pixel(depth, xn, yn, half, min_points, ref, i, scratch) ** np.float32(beta)
 
