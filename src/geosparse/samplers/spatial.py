@@ -66,7 +66,7 @@ __all__ = [
 #: (scripts/sampler_study.py, docs/study/report.md) reliability-weighted Poisson-disk sampling had
 #: the lowest completion MAE of all samplers, 8–31% below uniform at every K, in every setting
 #: (synthetic true depth, simulated Kinect, real Kinect frames; linear and colorization backends),
-#: while the paper's ``geometry`` sampler (β = 2) was 4–49% above uniform. ``sample()`` itself keeps ``geometry``,
+#: while the paper's ``geometry`` sampler (β = 2) was 2–48% above uniform. ``sample()`` itself keeps ``geometry``,
 #: the paper's method, as its default.
 RECOMMENDED_SAMPLER = "poisson-disk:weight=geometry"
 
