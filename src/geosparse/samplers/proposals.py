@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..normals import DEFAULT_NORMALS
+from ..normals import DEFAULT_NORMALS, NormalOptions
 from ..normals_at import cosines_at, window_geometry
 from ..reliability import DEFAULT_BETA
 from . import urn
@@ -52,9 +52,8 @@ def window_options(request, options: dict) -> dict | None:
         return None
     window = options.get("window", DEFAULT_NORMALS.window)
     min_points = options.get("min_points", DEFAULT_NORMALS.min_points)
-    given = request.normals
-    if given is not None and given.options.radius is None and (given.options.window, given.options.min_points) == (window, min_points):
-        return None
+    if request.normals is not None and request.normals.options == NormalOptions(window=window, min_points=min_points):
+        return None  # the normals given are used, as request.surface_normals() would
     return {"beta": float(options.get("beta", DEFAULT_BETA)), "window": window, "min_points": min_points}
 
 
