@@ -11,7 +11,7 @@ Reports samples per second of three ways to feed a depth-completion network:
 The frames come from the ``synthetic`` dataset when it is registered; otherwise the script
 falls back to frames rendered here from simple analytic planes, and says so.
 
-    python examples/train_loader.py [--frames 32] [--epochs 2] [--k 100 500] [--size 320 240]
+    python examples/train_loader.py [--frames 32] [--epochs 2] [--k 100 500] [--size 320 240] [--sampler SPEC]
 """
 
 from __future__ import annotations
@@ -77,17 +77,19 @@ def main() -> None:
     parser.add_argument("--k", type=int, nargs=2, default=(100, 500), metavar=("LOW", "HIGH"))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--size", type=int, nargs=2, default=(320, 240), metavar=("WIDTH", "HEIGHT"))
+    parser.add_argument("--sampler", default="geometry", help="the sampler of the transform and the batched draw")
     args = parser.parse_args()
 
     frames, source = load_frames(args.frames, args.seed, *args.size)
     height, width = frames[0].depth.shape
-    print(f"{len(frames)} frames of {width}x{height} from {source}; 2 workers, batch {args.batch_size}")
+    print(f"{len(frames)} frames of {width}x{height} from {source}; 2 workers, batch {args.batch_size}, "
+          f"sampler {args.sampler}")
 
     def loader(transform=None) -> DataLoader:
         return DataLoader(gt.FrameDataset(frames, transform), batch_size=args.batch_size, num_workers=2)
 
     plain = samples_per_second(loader(), args.epochs)
-    transform = gt.SparseDepthTransform(tuple(args.k), sampler="geometry", seed=args.seed)
+    transform = gt.SparseDepthTransform(tuple(args.k), sampler=args.sampler, seed=args.seed)
     with_transform = samples_per_second(loader(transform), args.epochs)
 
     device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -95,7 +97,7 @@ def main() -> None:
 
     def batched(batch):
         depth = batch["depth"][:, 0].to(device)
-        gt.sample(depth, args.k[1], intrinsics=batch["intrinsics"], generator=generator)
+        gt.sample(depth, args.k[1], sampler=args.sampler, intrinsics=batch["intrinsics"], generator=generator)
         if device == "cuda":
             torch.cuda.synchronize()
 
