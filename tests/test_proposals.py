@@ -234,3 +234,26 @@ def test_poisson_disk_by_proposal_refuses_and_allows_fewer_like_the_whole_map(no
     with pytest.raises(NotEnoughPixelsError, match="fit at min_distance=3"):
         gs.sample(depth, 3, sampler="poisson-disk:weight=geometry,min_distance=3", intrinsics=intr,
                   normals=normals, seed=0)
+
+
+def test_stratified_by_proposal_quotas_are_those_of_the_exact_counts_when_a_partial_count_binds():
+    # 2×3 cells of 10×10 for K = 5; cells A (0) and B (2) are full of plane, cell S (1) has
+    # one pixel with depth (its window reaches into A), the others none. Scored only up to 2
+    # reliable pixels, A and B would be capped at 2 and the quotas always (2, 1, 2); with the
+    # exact counts an extra share that S cannot take goes to A or B: (2, 1, 2) with
+    # probability 2/3, (3, 1, 1) and (1, 1, 3) with 1/6 each.
+    plane, intr, _ = tilted_plane(20, 30, focal=40.0)
+    depth = np.zeros_like(plane)
+    depth[:10, :10], depth[:10, 20:] = plane[:10, :10], plane[:10, 20:]
+    depth[5, 10] = plane[5, 10]
+    row_edges, col_edges = stratified_grid(depth.shape, 5)
+    assert row_edges.tolist() == [0, 10, 20] and col_edges.tolist() == [0, 10, 20, 30]
+    law = {(2, 1, 2): 2 / 3, (3, 1, 1): 1 / 6, (1, 1, 3): 1 / 6}
+    rng = np.random.default_rng(4)
+    draws = []
+    for _ in range(1200):
+        s = gs.sample(depth, 5, sampler="stratified:weight=geometry", intrinsics=intr, rng=rng)
+        assert callable(s._weights)
+        per_cell = np.bincount(cell_of(s.rows, s.cols, row_edges, col_edges), minlength=6)
+        draws.append(tuple(per_cell[:3]))
+    assert fit_p_value(draws, law) > 1e-3
