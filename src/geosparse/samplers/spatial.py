@@ -458,17 +458,17 @@ def _relaxed_dart_throwing(envelope, score, frame, beta, width, k, r2, r2_floor,
             in_urn -= _cover(state, nearest, i, spans, width)
         if count == k or not relax:
             break
-        # a reopening that let in only pixels of weight 0 let in no pixel, as far as the law goes
-        jammed = reopened and count == start
-        if not jammed:
+        if reopened and count == start:
+            # the last reopening let in only pixels of weight 0 (now known): as far as the law
+            # goes it let in none, so no shrink; this reopening lets in none either
+            in_urn, farthest = _reopen(state, envelope, nearest, r2)
+        else:
             factor = min(shrink_most, max(shrink_least, math.sqrt(count / k)))
             r2 = max(min(r2_floor, r2), r2 * factor * factor)
             in_urn, farthest = _reopen(state, envelope, nearest, r2)
-            jammed = in_urn == 0
-        if jammed:
+        if in_urn == 0:
             # farthest over the bounds: a pixel of unknown weight 0 beyond the drawable ones only
             # lets in itself, is rejected, and the next jump goes on from where the weights would
-            in_urn, farthest = _reopen(state, envelope, nearest, r2)
             if farthest == 0:
                 break  # every drawable pixel is accepted
             # no squared pixel distance lies in [r2, old r2): go straight to the largest one below
