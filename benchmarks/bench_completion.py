@@ -1,9 +1,10 @@
-"""Seconds per frame of each completion backend at 640×480, and direct vs iterative colorization.
+"""Seconds per frame of each completion backend at 640×480, and the three colorization solvers.
 
 Run: ``PYTHONPATH=src python benchmarks/bench_completion.py [--k 500] [--repeats 1]``. Uses the
 TUM sample frame from ../shared/data/rgbd when present, else a synthetic textured scene of the
-same size. Prints the time of each backend and its ratio to the default colorization solver,
-and the largest difference between the two colorization solvers.
+same size. Prints the time of each backend and its ratio to the direct colorization solve, and
+the largest difference of each iterative colorization solver from the direct one. The fast
+paths against their references at two sizes: ``benchmarks/bench_backends_speed.py``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ from geosparse.completion import get_backend
 from geosparse.samplers import sample
 
 TUM = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rgbd" / "tum"
-BACKENDS = ("nearest", "linear", "colorization", "colorization:solver=bicgstab")
+DIRECT = "colorization:solver=direct"
+BACKENDS = ("nearest", "linear", "colorization", DIRECT, "colorization:solver=bicgstab")
+WARM_UP = ("linear", "colorization")
 
 
 def load_frame() -> tuple[np.ndarray, np.ndarray, str]:
@@ -43,6 +46,8 @@ def main() -> None:
     seconds, outputs = {}, {}
     for spec in BACKENDS:
         backend = get_backend(spec)
+        if spec in WARM_UP:
+            backend.complete(rgb, sparse)  # loads the compiled numba kernels
         times = []
         for _ in range(args.repeats):
             start = time.perf_counter()
@@ -51,11 +56,12 @@ def main() -> None:
         seconds[spec] = min(times)
         mae = float(np.abs(outputs[spec] - depth)[depth > 0].mean())
         print(f"{spec:32s} {seconds[spec]:8.3f} s   MAE {mae:.4f} m")
-    reference = seconds["colorization"]
+    reference = seconds[DIRECT]
     for spec in BACKENDS:
         print(f"{spec:32s} {seconds[spec] / reference:8.2f} x the time of colorization (direct)")
-    gap = np.abs(outputs["colorization"] - outputs["colorization:solver=bicgstab"]).max()
-    print(f"largest |direct - bicgstab| difference: {gap:.2e} m")
+    for spec in ("colorization", "colorization:solver=bicgstab"):
+        gap = np.abs(outputs[spec] - outputs[DIRECT]).max()
+        print(f"largest |{spec} - direct| difference: {gap:.2e} m")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,14 @@
-"""Milliseconds per 304×228 frame of the ``learned`` backend next to ``colorization``, same run,
-and training throughput (samples/s) of the network at 160×120 and 320×240.
+"""Milliseconds per 304×228 and per 640×480 frame of the ``learned`` backend next to
+``colorization``, same run, and training throughput (samples/s) of the network at 160×120 and
+320×240.
 
-Inference: the shipped model (or ``--checkpoint``) on one 304×228 frame with K = 500 uniform
-points, median of ``--repeats`` calls after a warm-up, with 1 and with all torch threads; the
-same for ``colorization`` (direct solver), then the ratio. The frame is the TUM sample of
-../shared/data/rgbd under the Marigold-DC protocol (resize 320×240, centre crop 304×228) when
-present, else a synthetic room rendered at 304×228.
+Inference: the shipped model (or ``--checkpoint``) on one frame with K = 500 uniform points,
+median of ``--repeats`` calls after a warm-up, with 1 and with all torch threads; the same for
+``colorization`` (direct solver), then the ratio. The frames are the TUM sample of
+../shared/data/rgbd under the Marigold-DC protocol (resize 320×240, centre crop 304×228) and at
+its native 640×480 when present, else a synthetic room rendered at those sizes. At 640×480 the
+network runs at 320×240 (its working scale), so the time includes the reduction, the
+upsampling and the restoring of the sparse values.
 
 Training: AdamW steps of the default network on batches of 8 synthetic frames (inputs
 prepared beforehand, so only the network's forward and backward pass count), fp32 and bf16
@@ -29,19 +32,21 @@ import torch
 from geosparse.completion import get_backend
 from geosparse.datasets import open_dataset
 from geosparse.learn import DepthCompletionNet, SceneCache, TrainingTransform
-from geosparse.learn.training import masked_l1
+from geosparse.learn.training import training_loss
 from geosparse.samplers import sample
 from geosparse.torch import FrameDataset
 
 RGBD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rgbd"
 
 
-def inference_frame() -> tuple[np.ndarray, np.ndarray, str]:
+def inference_frame(protocol: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """The benchmark frame under ``marigold-dc-nyu`` (304×228) or ``full`` (640×480)."""
     if (RGBD / "tum").is_dir():
-        frame = open_dataset("rgbd-folder", path=str(RGBD / "tum"), protocol="marigold-dc-nyu")[0]
-        what = "TUM sample frame (Marigold-DC protocol)"
+        frame = open_dataset("rgbd-folder", path=str(RGBD / "tum"), protocol=protocol)[0]
+        what = f"TUM sample frame ({protocol} protocol)"
     else:
-        frame = open_dataset("synthetic", frames=1, seed=0, width=304, height=228)[0]
+        width, height = (304, 228) if protocol == "marigold-dc-nyu" else (640, 480)
+        frame = open_dataset("synthetic", frames=1, seed=0, width=width, height=height)[0]
         what = "synthetic room"
     sparse = sample(frame.depth, 500, sampler="uniform", seed=0).depth
     return frame.rgb, sparse, f"{what}, {frame.depth.shape[1]}x{frame.depth.shape[0]}, K=500"
@@ -57,8 +62,8 @@ def median_ms(fn, repeats: int) -> float:
     return 1000.0 * statistics.median(times)
 
 
-def bench_inference(repeats: int, checkpoint: str | None, device: torch.device) -> None:
-    rgb, sparse, what = inference_frame()
+def bench_inference(repeats: int, checkpoint: str | None, device: torch.device, protocol: str) -> None:
+    rgb, sparse, what = inference_frame(protocol)
     spec = "learned" if checkpoint is None else f"learned:checkpoint={checkpoint}"
     spec += ("," if checkpoint else ":") + f"device={device}"
     learned, colorization = get_backend(spec), get_backend("colorization")
@@ -95,8 +100,8 @@ def training_step(batch: dict, precision: str, device: torch.device):
 
     def step():
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
-            prediction = model(**inputs)
-        loss = masked_l1(prediction.float(), gt, inputs["sparse"])
+            prediction, log_scale = model.distribution(**inputs)
+        loss = training_loss(prediction, log_scale, gt, inputs["sparse"], 0.1)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -130,7 +135,8 @@ def main() -> None:
     parser.add_argument("--device", default="cpu", help="cpu (default) or cuda, for the learned backend and training")
     args = parser.parse_args()
     device = torch.device(args.device)
-    bench_inference(args.repeats, args.checkpoint, device)
+    for protocol in ("marigold-dc-nyu", "full"):
+        bench_inference(args.repeats, args.checkpoint, device, protocol)
     if not args.no_train:
         bench_training(args.train_steps, args.batch, args.train_threads, device)
 

@@ -7,8 +7,9 @@ time, in training, or both?
 2. Evaluates every network, the shipped ``learned`` model, ``linear`` and ``colorization``
    under every test sampler (``TEST_SAMPLERS``), K ∈ {100, 200, 300, 500}, with the evaluation
    harness on held-out synthetic scenes (dataset seed 0; training used seed 1, validation
-   seed 2) under the ``gt`` and ``sensor`` protocols, and on the real frames of
-   ../shared/data/rgbd (raw depth, Marigold-DC's 304×228 protocol, sampled pixels excluded).
+   seed 2) under the ``gt`` and ``sensor`` protocols, and on real frames, sampled pixels
+   excluded: the three of ../shared/data/rgbd (raw depth) under Marigold-DC's 304×228 protocol
+   and at their native 640×480, and the eleven of ../shared/data/rgbd-val at 304×228.
 3. Writes ``OUT/report.md`` (training runs; MAE tables; test sampler against uniform per model;
    the train × test mismatch matrix; learned against the interpolators with paired CIs) and
    ``OUT/mismatch.png``.
@@ -39,6 +40,9 @@ from geosparse.viz import new_figure, save_figure
 
 REPO = Path(__file__).resolve().parents[1]
 RGBD = REPO.parent / "shared" / "data" / "rgbd"
+RGBD_VAL = REPO.parent / "shared" / "data" / "rgbd-val"
+#: The real evaluations: name → (folder, protocol).
+REAL = {"real": (RGBD, "marigold-dc-nyu"), "real-640x480": (RGBD, "full"), "real-val": (RGBD_VAL, "marigold-dc-nyu")}
 
 # β is explicit so that the records keep their meaning whatever the package default is
 GEOMETRY = "geometry:beta=1"
@@ -74,7 +78,7 @@ class Budget:
 
 
 FULL = Budget(steps=3000, scenes=1000, validation_scenes=32, size=(160, 120), scales=(1, 2),
-              eval_frames=24, eval_size=(320, 240), real_seeds=(0, 1, 2), bootstrap=10000)
+              eval_frames=24, eval_size=(320, 240), real_seeds=(0, 1), bootstrap=10000)
 QUICK = Budget(steps=30, scenes=16, validation_scenes=4, size=(64, 48), scales=(1,),
                eval_frames=3, eval_size=(96, 72), real_seeds=(0,), bootstrap=1000)
 
@@ -110,12 +114,13 @@ def evaluation_configs(out: Path, budget: Budget, progress: bool) -> dict[str, E
             dataset="synthetic", dataset_options={**synthetic, "protocol": protocol}, seeds=(0,), **common)
         for protocol in ("gt", "sensor")
     }
-    if RGBD.is_dir():
-        configs["real"] = EvaluationConfig(
-            dataset="rgbd-folder", dataset_options={"path": str(RGBD), "protocol": "marigold-dc-nyu"},
+    for name, (folder, protocol) in REAL.items():
+        if not folder.is_dir():
+            print(f"(real frames {folder} absent: the study runs without {name})")
+            continue
+        configs[name] = EvaluationConfig(
+            dataset="rgbd-folder", dataset_options={"path": str(folder), "protocol": protocol},
             exclude_sampled=True, seeds=budget.real_seeds, **common)
-    else:
-        print(f"(real frames {RGBD} absent: the study runs on synthetic data only)")
     return configs
 
 
@@ -282,12 +287,13 @@ def main() -> None:
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="tiny budget and frames (checks the pipeline)")
     size.add_argument("--budget", type=int, help=f"training steps per model (default {FULL.steps})")
-    parser.add_argument("--only", help="run only these evaluations (comma separated: synthetic-gt, synthetic-sensor, real)")
+    parser.add_argument("--only", help="run only these evaluations (comma separated: synthetic-gt, synthetic-sensor, real, real-640x480, real-val)")
     parser.add_argument("--train-only", help="train only these settings (comma separated names of TRAINING) and stop: "
                         "lets several processes train side by side")
     parser.add_argument("--cache", type=Path, help="folder of rendered training scenes (default OUT/cache)")
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--precision", default="bf16", choices=("fp32", "bf16"))
+    parser.add_argument("--precision", default="fp32", choices=("fp32", "bf16"),
+                        help="bf16 is faster only on CPUs with AVX512-BF16/AMX (and GPUs); 8x slower elsewhere")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--no-progress", action="store_true")

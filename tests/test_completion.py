@@ -82,7 +82,7 @@ def test_colorization_follows_colour_edges():
 
 def test_colorization_iterative_solver_agrees_with_direct():
     rgb, sparse = _random_sparse(np.random.default_rng(3), h=20, w=28, n=10)
-    direct = get_backend("colorization").complete(rgb, sparse)
+    direct = get_backend("colorization:solver=direct").complete(rgb, sparse)
     iterative = get_backend("colorization:solver=bicgstab,tol=1e-10").complete(rgb, sparse)
     np.testing.assert_allclose(iterative, direct, atol=1e-4)
 

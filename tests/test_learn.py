@@ -24,6 +24,7 @@ from geosparse.errors import (  # noqa: E402
     ModelUnavailableError,
     ShapeMismatchError,
 )
+from geosparse.fill import linear_fill  # noqa: E402
 from geosparse.learn import (  # noqa: E402
     DepthCompletionNet,
     ModelConfig,
@@ -40,6 +41,8 @@ from geosparse.learn import (  # noqa: E402
     train,
 )
 from geosparse.learn.data import check_held_out  # noqa: E402
+from geosparse.learn.inputs import frame_inputs  # noqa: E402
+from geosparse.learn.model import laplace_nll  # noqa: E402
 from geosparse.learn.training import learning_rate  # noqa: E402
 from geosparse.samplers import sample  # noqa: E402
 from geosparse.torch import FrameDataset  # noqa: E402
@@ -125,7 +128,7 @@ def test_default_network_is_small():
 
 
 def test_predict_pads_and_cuts_back_without_shifting():
-    # an untrained model returns the nearest pre-fill: any shift of the padding would show
+    # an untrained model returns its (linear) pre-fill: any shift of the padding would show
     rng = np.random.default_rng(4)
     h, w = 29, 37
     sparse = np.zeros((h, w), np.float32)
@@ -136,7 +139,7 @@ def test_predict_pads_and_cuts_back_without_shifting():
     assert (padded_rgb[h:, :w] == rgb[-1]).all()
     dense = predict(DepthCompletionNet(TINY_MODEL).eval(), rgb, sparse)
     assert dense.shape == (h, w) and dense.dtype == np.float32
-    np.testing.assert_allclose(dense, nearest_prefill(sparse)[0], rtol=1e-6)
+    np.testing.assert_allclose(dense, linear_fill(sparse), rtol=1e-6)
 
 
 # ----------------------------------------------------------------------------- checkpoints
@@ -226,7 +229,7 @@ def test_backend_errors_are_those_of_every_backend(tmp_path):
         backend.complete(rgb, np.zeros((20, 24), np.float32))
     with pytest.raises(ShapeMismatchError):
         backend.complete(rgb, np.ones((21, 24), np.float32))
-    with pytest.raises(ConfigError, match=r"^unknown option steps for backend .learned.; options are checkpoint, device, threads$"):
+    with pytest.raises(ConfigError, match=r"^unknown option steps for backend .learned.; options are checkpoint, device, threads, downscale$"):
         get_backend(f"learned:checkpoint={path},steps=3")
     if not torch.cuda.is_available():
         with pytest.raises(ModelUnavailableError, match="CUDA"):
@@ -382,6 +385,23 @@ def test_tiny_model_overfits_a_few_frames_far_below_linear(tmp_path):
         errors["learned"].append(np.abs(predict(model, frame.rgb, sparse) - frame.gt).mean())
         errors["linear"].append(np.abs(LinearBackend().complete(frame.rgb, sparse) - frame.gt).mean())
     assert np.mean(errors["learned"]) < 0.7 * np.mean(errors["linear"]), errors
+    # the uncertainty branch learnt: its NLL falls far below the untrained model's (-0.84), and
+    # below even that of the best constant scale of each frame for the same depths,
+    # 1 + log(mean |log error|) (measured: -1.67 against -1.60; training is deterministic on CPU)
+    nll, constant = [], []
+    for i in range(4):
+        frame = frames[i]
+        sparse = sample(frame.gt, 30, sampler="uniform", seed=100 + i).depth
+        inputs = {k: v[None] for k, v in frame_inputs(frame.rgb, sparse, config.model.prefill).items()}
+        with torch.no_grad():
+            depth, log_scale = model.distribution(**inputs)
+        gt = torch.from_numpy(frame.gt)[None, None]
+        nll.append(float(laplace_nll(depth, log_scale, gt)))
+        valid = gt > 0
+        constant.append(1.0 + math.log(float((torch.log(gt[valid]) - torch.log(depth[valid])).abs().mean())))
+    assert np.mean(nll) < -1.3 and np.mean(nll) < np.mean(constant), (nll, constant)
+    intervals = read_checkpoint(result.out_dir / "best.safetensors").metadata["intervals"]
+    assert 0 < intervals["68"] < intervals["95"]
 
 
 # ----------------------------------------------------------------------------- the command line

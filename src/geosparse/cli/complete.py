@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..completion import available_backends, check_inputs, get_backend
+from ..completion import available_backends, check_inputs, complete_with_uncertainty, get_backend
+from ..errors import ConfigError
 from ..intrinsics import Intrinsics
 from ..io import load_depth, load_rgb, save_depth
-from ..viz import new_figure, save_figure, show_depth, show_samples
+from ..viz import new_figure, save_figure, show_depth, show_error, show_samples
 from .common import DEPTH_SUFFIXES, PNG, command_outputs
 
 
@@ -27,7 +28,10 @@ def add_parser(subparsers, summary: str) -> None:
                    help="backend with options, e.g. marigold-dc:steps=50,ensemble=10 "
                    f"({', '.join(available_backends())})")
     p.add_argument("--out", required=True, help="dense depth output, .npy (metres) or .png (16-bit)")
-    p.add_argument("--preview", help="PNG with the image, the sparse points and the dense depth")
+    p.add_argument("--uncertainty-out",
+                   help="the half-width of the backend's 68 %% predictive interval per pixel, in metres: .npy, "
+                   "or 16-bit .png (--depth-scale units); for backends that predict it (learned)")
+    p.add_argument("--preview", help="PNG with the image, the sparse points, the dense depth (and its uncertainty)")
     p.set_defaults(func=run)
 
 
@@ -35,6 +39,8 @@ def run(args) -> int:
     outputs = command_outputs(args, "rgb", "sparse", "intrinsics")
     out = outputs.file(args.out, "--out", DEPTH_SUFFIXES)
     preview = outputs.file(args.preview, "--preview", PNG) if args.preview else None
+    uncertainty_out = (outputs.file(args.uncertainty_out, "--uncertainty-out", DEPTH_SUFFIXES)
+                       if args.uncertainty_out else None)
     outputs.check()
     sparse = load_depth(args.sparse, args.depth_scale, allow_nonfinite=args.nonfinite_as_invalid)
     rgb, sparse = check_inputs(load_rgb(args.rgb), sparse)
@@ -43,25 +49,42 @@ def run(args) -> int:
         intrinsics = Intrinsics.parse(args.intrinsics)
         intrinsics.check_image(sparse.shape)
     backend = get_backend(args.backend)
-    dense = backend.complete(rgb, sparse, intrinsics)
+    if uncertainty_out and not hasattr(backend, "complete_with_uncertainty"):
+        raise ConfigError(f"backend {backend.name!r} predicts no uncertainty; leave out --uncertainty-out "
+                          "or use --backend learned")
+    completion = complete_with_uncertainty(backend, rgb, sparse, intrinsics)
+    if uncertainty_out and not completion.has_uncertainty:
+        raise ConfigError("this checkpoint has no uncertainty channel; leave out --uncertainty-out or use "
+                          "a model trained with uncertainty (the shipped one)")
+    dense = completion.depth
     with outputs.commit() as staged:
         save_depth(staged[out], dense, scale=args.depth_scale or 1000.0)
+        if uncertainty_out:
+            save_depth(staged[uncertainty_out], completion.half_width_68, scale=args.depth_scale or 1000.0)
         if preview:
-            save_completion_png(staged[preview], rgb, sparse, dense, backend.name)
+            save_completion_png(staged[preview], rgb, sparse, dense, backend.name, completion.half_width_68)
+    bounded = f", {completion.bounded} pixels held to the output bound" if completion.bounded else ""
     print(f"wrote {dense.shape[1]}x{dense.shape[0]} dense depth ({backend.name}, "
-          f"{np.count_nonzero(sparse)} sparse points) to {args.out}")
+          f"{np.count_nonzero(sparse)} sparse points{bounded}) to {args.out}"
+          + (f" and its 68 % interval half-width to {args.uncertainty_out}" if uncertainty_out else ""))
     return 0
 
 
-def save_completion_png(path, rgb: np.ndarray, sparse: np.ndarray, dense: np.ndarray, backend: str):
-    """Three panels: RGB with the sparse points, sparse depth, dense depth (same colour scale, metres)."""
+def save_completion_png(path, rgb: np.ndarray, sparse: np.ndarray, dense: np.ndarray, backend: str,
+                        half_width_68: np.ndarray | None = None):
+    """Three panels: RGB with the sparse points, sparse depth, dense depth (same colour scale,
+    metres); a fourth with the 68 % interval half-width (metres) when it is given."""
     h, w = sparse.shape
-    fig = new_figure(15.0, 5.0 * h / w + 0.6)
+    panels = 3 if half_width_68 is None else 4
+    fig = new_figure(5.0 * panels, 5.0 * h / w + 0.6)
     rows, cols = np.nonzero(sparse)
     vmin, vmax = float(dense[dense > 0].min(initial=np.inf)), float(dense.max())
     vmin = min(vmin, float(sparse[sparse > 0].min()))
     vmax = max(vmax, float(sparse.max()))
-    show_samples(fig.add_subplot(1, 3, 1), rgb, rows, cols, f"{rows.size} sparse points")
-    show_depth(fig.add_subplot(1, 3, 2), sparse, "sparse depth [m]", vmin, vmax)
-    show_depth(fig.add_subplot(1, 3, 3), dense, f"{backend} [m]", vmin, vmax)
+    show_samples(fig.add_subplot(1, panels, 1), rgb, rows, cols, f"{rows.size} sparse points")
+    show_depth(fig.add_subplot(1, panels, 2), sparse, "sparse depth [m]", vmin, vmax)
+    show_depth(fig.add_subplot(1, panels, 3), dense, f"{backend} [m]", vmin, vmax)
+    if half_width_68 is not None:
+        show_error(fig.add_subplot(1, panels, 4), half_width_68, "uncertainty: 68 % half-width [m]",
+                   vmax=float(np.percentile(half_width_68, 99)))
     return save_figure(fig, path)

@@ -51,6 +51,12 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument("--checkpoint-every", type=int, default=250,
                    help="steps between saves of last.safetensors (default 250)")
     p.add_argument("--lr", type=float, default=2e-3, help="peak learning rate of AdamW (default 2e-3)")
+    p.add_argument("--no-photometric", action="store_true",
+                   help="the mild colour jitter of earlier models instead of the camera-like colour augmentation")
+    p.add_argument("--uncertainty-weight", type=float, default=0.1,
+                   help="weight of the uncertainty channel's Laplace NLL beside the L1 depth loss (default 0.1)")
+    p.add_argument("--prefill", choices=("linear", "nearest"), default="linear",
+                   help="the fill of the sparse map the network corrects (default linear)")
     p.add_argument("--widths", help="network channels per halving of the image (default 16,32,64,96,128)")
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
                    help="fp32 (default) or bf16 autocast of the forward pass (about 2x faster on CPUs "
@@ -100,9 +106,9 @@ def _import_learn():
 def build_config(args):
     learn = _import_learn()
     ModelConfig, TrainConfig = learn.ModelConfig, learn.TrainConfig
-    model = ModelConfig()
+    model = ModelConfig(prefill=args.prefill)
     if args.widths:
-        model = ModelConfig(widths=_integers(args.widths, "--widths"))
+        model = ModelConfig(widths=_integers(args.widths, "--widths"), prefill=args.prefill)
     return TrainConfig(
         out=args.out,
         dataset=args.dataset,
@@ -122,6 +128,8 @@ def build_config(args):
         validate_every=args.validate_every,
         checkpoint_every=args.checkpoint_every,
         learning_rate=args.lr,
+        photometric=not args.no_photometric,
+        uncertainty_weight=args.uncertainty_weight,
         model=model,
         precision=args.precision,
         workers=args.workers,

@@ -17,17 +17,21 @@ backend module joins the import list below.
 
 from . import colorization, interpolation, learned, marigold  # noqa: F401  (they register their backends)
 from .registry import (
+    Completion,
     CompletionBackend,
     available_backends,
     check_backend_spec,
     check_inputs,
     complete,
+    complete_with_uncertainty,
     get_backend,
     register_backend,
 )
 
 __all__ = [
     "CompletionBackend",
+    "Completion",
+    "complete_with_uncertainty",
     "register_backend",
     "get_backend",
     "available_backends",

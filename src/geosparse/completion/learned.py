@@ -1,7 +1,7 @@
 """The ``learned`` backend: the project's own depth-completion network (:mod:`geosparse.learn`).
 
 Spec: ``learned`` (the shipped model, trained on synthetic rooms) or
-``learned:checkpoint=PATH,device=cpu|cuda,threads=N`` with a checkpoint written by
+``learned:checkpoint=PATH,device=cpu|cuda,threads=N,downscale=F`` with a checkpoint written by
 ``geosparse train`` (``best.safetensors`` or ``last.safetensors``). Needs the
 ``geosparse[torch]`` extra; torch is imported when the backend is built, so listing backends
 and checking a spec work without it.
@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import CheckpointError, ModelUnavailableError
 from ..options import Range, check_fields
-from .registry import check_inputs, register_backend
+from .registry import Completion, check_inputs, register_backend
 
 __all__ = ["LearnedOptions", "LearnedBackend", "SHIPPED_CHECKPOINT", "shipped_checkpoint_path"]
 
@@ -40,11 +40,15 @@ class LearnedOptions:
     threads : torch CPU threads during a completion (torch's own setting is restored
         afterwards). 1 by default: on a machine shared with other work, more threads that wait
         for each other were up to ten times slower.
+    downscale : the integer factor the frame is reduced by before the network runs; None = the
+        one that brings it nearest to the training scale (2 at 640×480, 1 at 304×228;
+        :func:`geosparse.learn.working_downscale`).
     """
 
     checkpoint: str | Path | None = None
     device: Literal["cpu", "cuda"] = "cpu"
     threads: Annotated[int, Range(1)] = 1
+    downscale: Annotated[int, Range(1)] | None = None
 
     def __post_init__(self):
         check_fields(self, "backend 'learned'")
@@ -66,8 +70,10 @@ class LearnedBackend:
     the nearest sample, predicting a correction to the pre-fill in log depth normalised by
     the median of the sparse values (docs/learned.md).
 
-    Frames of any size: they are padded to the network's multiple (32 pixels for the shipped
-    model) and the prediction cut back. Cost per 304×228 frame: see docs/learned.md
+    Frames of any size: the network runs at its working scale (a 640×480 frame at 320×240),
+    padded to its multiple, and the result is brought back to full size with the sparse values
+    restored; the output never leaves 1.5× the range of the sparse values
+    (:mod:`geosparse.learn.inference`). Cost per frame: see docs/learned.md
     (benchmarks/bench_learned.py).
     """
 
@@ -86,9 +92,17 @@ class LearnedBackend:
         self._learn = learn
 
     def complete(self, rgb, sparse, intrinsics=None) -> np.ndarray:
+        return self.complete_with_uncertainty(rgb, sparse, intrinsics).depth
+
+    def complete_with_uncertainty(self, rgb, sparse, intrinsics=None) -> Completion:
+        """The depth, its 68 % / 95 % interval half-widths (metres; None for a checkpoint
+        without uncertainty) and the number of pixels the output bound changed."""
         rgb, sparse = check_inputs(rgb, sparse)
         with self._learn.torch_threads(self.options.threads):
-            return self._learn.predict(self.model, rgb, sparse, self.device)
+            result = self._learn.predict_distribution(self.model, rgb, sparse, self.device,
+                                                      downscale=self.options.downscale,
+                                                      intervals=self.metadata.get("intervals"))
+        return Completion(result.depth, result.half_width_68, result.half_width_95, result.bounded)
 
 
 @register_backend("learned")

@@ -15,6 +15,7 @@ This module knows no backend; the built-in ones register themselves in the modul
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -25,6 +26,8 @@ from ..validation import as_depth, as_rgb
 
 __all__ = [
     "CompletionBackend",
+    "Completion",
+    "complete_with_uncertainty",
     "register_backend",
     "get_backend",
     "available_backends",
@@ -43,6 +46,36 @@ class CompletionBackend(Protocol):
     def complete(self, rgb: np.ndarray, sparse: np.ndarray, intrinsics=None) -> np.ndarray:
         """(H, W, 3) uint8 + (H, W) float32 sparse metres → (H, W) float32 dense metres."""
         ...
+
+
+@dataclass(frozen=True)
+class Completion:
+    """A completion with what the backend knows about its own errors.
+
+    depth : (H, W) float32 metres.
+    half_width_68, half_width_95 : (H, W) float32 metres or None: the half-widths of the
+        backend's central 68 % and 95 % predictive intervals around ``depth`` (None for a
+        backend that gives no uncertainty).
+    bounded : pixels whose prediction the backend's output bound changed (0 = none, or a
+        backend without a bound).
+    """
+
+    depth: np.ndarray
+    half_width_68: np.ndarray | None = None
+    half_width_95: np.ndarray | None = None
+    bounded: int = 0
+
+    @property
+    def has_uncertainty(self) -> bool:
+        return self.half_width_68 is not None
+
+
+def complete_with_uncertainty(backend: CompletionBackend, rgb, sparse, intrinsics=None) -> Completion:
+    """``backend``'s :class:`Completion` of one frame: its own ``complete_with_uncertainty``
+    where it has one, otherwise its ``complete`` with no uncertainty."""
+    if hasattr(backend, "complete_with_uncertainty"):
+        return backend.complete_with_uncertainty(rgb, sparse, intrinsics)
+    return Completion(backend.complete(rgb, sparse, intrinsics))
 
 
 _BACKENDS: dict[str, tuple[Callable[..., CompletionBackend], OptionSpec]] = {}

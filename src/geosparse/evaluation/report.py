@@ -7,6 +7,14 @@ per-frame difference, its 95% CI from a hierarchical bootstrap (frames, then see
 frame: :mod:`~geosparse.evaluation.statistics`), and the Wilcoxon signed-rank p of the
 per-frame differences. Where a CI or the test cannot be formed (one frame and one seed; one
 frame) the report prints "n/a" and the reason instead of a number.
+
+Every numeric field of the successful records that is not a unit parameter, a count of
+:data:`NOT_METRICS` or a time is such a metric, measures included. A metric that only some
+records hold (the calibration fields of backends with predictive intervals; ``null`` where a
+record's value is undefined) is averaged over the records that hold it, and is NaN ("–") for a
+backend, K and sampler where none does; summary.md leaves a backend's column out when no row of
+that backend has it. ``n_bounded`` (pixels a backend's output bound changed) is averaged like a
+metric, not summed: the mean count per unit, comparable between runs of different sizes.
 """
 
 from __future__ import annotations
@@ -289,7 +297,7 @@ def summary_markdown(summary: Summary, config: EvaluationConfig, n_frames: int) 
                     f"{_interval(c['ci_low'], c['ci_high'], c['ci_note'])} | "
                     f"{_p_value(c)} | {c['n']} |"
                 )
-        extra = [m for m in summary.metrics if m not in COMPARED_METRICS]
+        extra = _backend_extras(summary, backend)
         if extra:
             lines += [
                 "",
@@ -314,6 +322,16 @@ def summary_markdown(summary: Summary, config: EvaluationConfig, n_frames: int) 
         ]
         lines.append("")
     return "\n".join(lines)
+
+
+def _backend_extras(summary: Summary, backend: str) -> list[str]:
+    """The metrics beyond MAE and RMSE that some row of ``backend`` has a value of."""
+    rows = [r for r in summary.rows if r["backend"] == backend]
+    return [
+        m
+        for m in summary.metrics
+        if m not in COMPARED_METRICS and any(math.isfinite(r.get(f"mean_{m}", math.nan)) for r in rows)
+    ]
 
 
 def _git_commit() -> str | None:

@@ -1,11 +1,12 @@
 """The experiment runner: every (frame, K, sampler, seed, backend) unit, resumable.
 
 :func:`evaluate_pending` draws, for every frame and K, the sparse input of every sampler and
-seed, completes it with every backend, measures it against the GT and appends one JSON record
-per unit to ``out_dir/results.jsonl``. Re-running with the same output folder skips the finished
-units; changing a setting that would mix incompatible results (dataset, its options,
-``sample_from``, ``exclude_sampled``; compared as resolved settings, see
-:mod:`~geosparse.evaluation.resume`) is refused. A unit's sparse input depends on its
+seed, completes it with every backend (:func:`~geosparse.completion.complete_with_uncertainty`:
+the depth, with the backend's predictive intervals where it gives them), measures it against
+the GT and appends one JSON record per unit to ``out_dir/results.jsonl``. Re-running with the
+same output folder skips the finished units; changing a setting that would mix incompatible
+results (dataset, its options, ``sample_from``, ``exclude_sampled``; compared as resolved
+settings, see :mod:`~geosparse.evaluation.resume`) is refused. A unit's sparse input depends on its
 parameters alone (:mod:`geosparse.evaluation.units`). The report and the figures are made
 from the records afterwards (:mod:`geosparse.evaluation.pipeline`).
 
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..completion import check_backend_spec, get_backend
+from ..completion import Completion, check_backend_spec, complete_with_uncertainty, get_backend
 from ..datasets import Frame, open_dataset
 from ..errors import ConfigError, WorkerLostError
 from ..executors import FrameTask, LocalExecutor
@@ -36,7 +37,7 @@ from ..io import atomic_write
 from ..outputs import LOCK_FILE, OutputSet, exclusive
 from ..samplers import SparseSample, check_sampler_spec
 from .config import FIXED_SETTINGS, EvaluationConfig
-from .metrics import coverage, depth_metrics, evaluation_mask, sample_error
+from .metrics import calibration_metrics, coverage, depth_metrics, evaluation_mask, sample_error
 from .records import record_problem
 from .resume import changed_settings, read_settings
 from .units import draw_unit_sample, frame_units, prepare_frame, unit_key
@@ -69,6 +70,8 @@ class UnitContext:
 
     ``valid`` is (H, W) bool, the GT pixels that count (GT > 0, inside ``frame.eval_mask``);
     ``metric_mask`` is ``valid`` less the sampled pixels when those are excluded.
+    ``completion`` is the backend's :class:`~geosparse.completion.Completion` (its ``depth`` is
+    ``prediction``, (H, W) float32 metres); left out, it is ``prediction`` with no uncertainty.
     """
 
     frame: Frame
@@ -77,6 +80,11 @@ class UnitContext:
     valid: np.ndarray
     metric_mask: np.ndarray
     sample_from: str
+    completion: Completion | None = None
+
+    def __post_init__(self):
+        if self.completion is None:
+            self.completion = Completion(self.prediction)
 
 
 Measure = Callable[[UnitContext], dict]
@@ -110,6 +118,23 @@ def _input_error(ctx: UnitContext) -> dict:
     ):
         return {}
     return sample_error(ctx.sample.values, gt_values)
+
+
+@register_measure("calibration")
+def _calibration(ctx: UnitContext) -> dict:
+    """``n_bounded`` (pixels the backend's output bound changed) of every completion; with a
+    backend's predictive intervals also their calibration on the pixels of the MAE
+    (:func:`~geosparse.evaluation.metrics.calibration_metrics`). A backend without intervals
+    gets no calibration field, not a null one."""
+    completion = ctx.completion
+    fields = {"n_bounded": int(completion.bounded)}
+    if completion.has_uncertainty:
+        fields.update(
+            calibration_metrics(
+                completion.depth, ctx.frame.gt, completion.half_width_68, completion.half_width_95, ctx.metric_mask
+            )
+        )
+    return fields
 
 
 # ----------------------------------------------------------------------------- results file
@@ -325,14 +350,17 @@ def _failure(unit: tuple, exc: BaseException, stage: str) -> dict:
 
 
 def measure_unit(
-    frame: Frame, drawn: SparseSample, prediction: np.ndarray, exclude_sampled: bool, sample_from: str
+    frame: Frame, drawn: SparseSample, completion: Completion | np.ndarray, exclude_sampled: bool, sample_from: str
 ) -> dict:
-    """Depth metrics of one completion plus every registered measure."""
+    """Depth metrics of one completion (a :class:`Completion`, or its bare (H, W) depth) plus
+    every registered measure."""
+    if not isinstance(completion, Completion):
+        completion = Completion(np.asarray(completion))
     valid = evaluation_mask(frame.gt, frame.eval_mask)
     metric_mask = valid & ~drawn.mask if exclude_sampled else valid
-    result = depth_metrics(prediction, frame.gt, metric_mask)
+    result = depth_metrics(completion.depth, frame.gt, metric_mask)
     result["n_eval_pixels"] = int(metric_mask.sum())
-    ctx = UnitContext(frame, drawn, prediction, valid, metric_mask, sample_from)
+    ctx = UnitContext(frame, drawn, completion.depth, valid, metric_mask, sample_from, completion)
     for fn in _MEASURES.values():
         result.update(fn(ctx))
     return result
@@ -364,9 +392,9 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
             backend = unit[4]
             start = time.perf_counter()
             try:
-                prediction = backends[backend].complete(frame.rgb, drawn.depth, frame.intrinsics)
+                completion = complete_with_uncertainty(backends[backend], frame.rgb, drawn.depth, frame.intrinsics)
                 t_complete = time.perf_counter() - start
-                metrics = measure_unit(frame, drawn, prediction, config.exclude_sampled, config.sample_from)
+                metrics = measure_unit(frame, drawn, completion, config.exclude_sampled, config.sample_from)
             except Exception as exc:
                 yield _failure(unit, exc, "complete")
                 continue

@@ -17,6 +17,7 @@ the input channels and every tensor's name and shape, and raises
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,12 +29,12 @@ from ..errors import CheckpointError, ConfigError
 from ..io import atomic_write
 from .model import (
     ARCHITECTURE,
-    INPUT_CHANNELS,
     PYRAMID_CHANNELS,
     RGB_MEAN,
     RGB_STD,
     DepthCompletionNet,
     ModelConfig,
+    input_channels,
 )
 
 __all__ = ["Checkpoint", "save_checkpoint", "read_checkpoint", "load_model", "model_metadata"]
@@ -42,6 +43,8 @@ FORMAT = "geosparse-learned"
 FORMAT_VERSION = 1
 METADATA_KEY = "geosparse"
 MODEL_PREFIX = "model."
+OUTPUT_FORMULA = "metres = s * exp(log(prefill / s) + network output)"
+UNCERTAINTY_FORMULA = "uncertainty branch output = log Laplace scale of log(truth) - log(prediction)"
 OPTIMIZER_PREFIX = "optimizer."
 
 
@@ -79,14 +82,15 @@ def model_metadata(model: DepthCompletionNet) -> dict:
         "architecture": ARCHITECTURE,
         "model": model.config.to_dict(),
         "inputs": {
-            "channels": list(INPUT_CHANNELS),
+            "channels": list(input_channels(model.config)),
             "pyramid": list(PYRAMID_CHANNELS),
             "s": "median of the frame's positive sparse depths (metres)",
             "rgb": f"(value / 255 - {RGB_MEAN}) / {RGB_STD}",
             "multiple": model.multiple,
             "padding": "right and bottom to the multiple; image edge-replicated, sparse empty",
         },
-        "output": "metres = s * exp(log(nearest prefill / s) + network output)",
+        "output": OUTPUT_FORMULA,
+        **({"uncertainty": UNCERTAINTY_FORMULA} if model.config.uncertainty else {}),
     }
 
 
@@ -97,15 +101,20 @@ def save_checkpoint(
     training: dict | None = None,
     optimizer: torch.optim.Optimizer | None = None,
     train_state: dict | None = None,
+    intervals: dict | None = None,
 ) -> Path:
     """Write ``model`` (and optionally the optimizer and training state) to ``path`` atomically.
 
     ``training`` describes how the weights were made (free-form JSON, e.g. the command);
-    ``train_state`` is what a resumed run needs besides the tensors (JSON).
+    ``train_state`` is what a resumed run needs besides the tensors (JSON); ``intervals`` the
+    measured quantiles of the normalised error that the predictive intervals use (JSON:
+    ``{"68": q, "95": q, ...}``, :func:`~geosparse.learn.training.interval_quantiles`).
     """
     metadata = model_metadata(model)
     if training is not None:
         metadata["training"] = training
+    if intervals is not None:
+        metadata["intervals"] = intervals
     tensors = {MODEL_PREFIX + k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     if optimizer is not None:
         state = optimizer.state_dict()
@@ -167,16 +176,26 @@ def _parse_metadata(path: Path, header: dict) -> dict:
         raise CheckpointError(
             f"checkpoint {path} holds architecture {metadata.get('architecture')!r}, not {ARCHITECTURE!r}"
         )
-    channels = (metadata.get("inputs") or {}).get("channels")
-    if channels != list(INPUT_CHANNELS):
-        raise CheckpointError(
-            f"checkpoint {path} expects input channels {channels}, but this geosparse feeds {list(INPUT_CHANNELS)}"
-        )
     try:
-        ModelConfig.from_dict(metadata.get("model") or {})
+        config = ModelConfig.from_dict(metadata.get("model") or {})
     except (ConfigError, TypeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint {path} has unusable model settings: {exc}") from None
+    intervals = metadata.get("intervals")
+    if intervals is not None and not _usable_intervals(intervals):
+        raise CheckpointError(f"checkpoint {path} has unusable interval quantiles {intervals!r}; they must be "
+                              "finite numbers with 0 < 68 % quantile < 95 % quantile")
+    channels, fed = (metadata.get("inputs") or {}).get("channels"), list(input_channels(config))
+    if channels != fed:
+        raise CheckpointError(f"checkpoint {path} expects input channels {channels}, but this geosparse feeds {fed}")
     return metadata
+
+
+def _usable_intervals(intervals) -> bool:
+    try:
+        q68, q95 = float(intervals["68"]), float(intervals["95"])
+    except (TypeError, KeyError, ValueError):
+        return False
+    return math.isfinite(q95) and 0 < q68 < q95
 
 
 def _check_tensors(path: Path, checkpoint: Checkpoint) -> None:

@@ -31,7 +31,8 @@ from ..intrinsics import Intrinsics
 from ..io import atomic_write
 from ..samplers import check_sampler_spec, sample
 from ..torch import SparseDepthTransform
-from .inputs import nearest_prefill, padded_size
+from .augment import colour_dropout, photometric
+from .inputs import padded_size, prefill_and_distance
 
 __all__ = [
     "TRAIN_SCENE_SEED",
@@ -217,13 +218,16 @@ class TrainingTransform:
     DataLoader workers gives the same batches): a random crop to ``size`` when the frame is
     larger (the centre with ``augment=False``), one of ``samplers`` chosen uniformly, K drawn
     uniformly in ``k`` by :class:`~geosparse.torch.SparseDepthTransform`; with ``augment`` a
-    horizontal flip (p = 0.5) and colour jitter (brightness ×U(0.8, 1.2), contrast
-    ×U(0.8, 1.2), per-channel gain ×U(0.9, 1.1)); padding to ``multiple``; the nearest
-    pre-fill and distance. The target ``gt`` is 0 in the padding and wherever it is unknown.
+    horizontal flip (p = 0.5) and, with ``photometric`` (the default), the camera effects of
+    :func:`~geosparse.learn.augment.photometric` and the colour dropout of
+    :func:`~geosparse.learn.augment.colour_dropout`; without it, a mild colour jitter
+    (brightness ×U(0.8, 1.2), contrast ×U(0.8, 1.2), per-channel gain ×U(0.9, 1.1)); padding to
+    ``multiple``; the ``prefill`` fill (``nearest`` or ``linear``) and the distance. The target ``gt`` is 0 in the padding and
+    wherever it is unknown.
     """
 
     def __init__(self, samplers: Sequence[str], k, size: tuple[int, int], multiple: int, *,
-                 seed: int = 0, augment: bool = True):
+                 seed: int = 0, augment: bool = True, photometric: bool = True, prefill: str = "nearest"):
         if not samplers:
             raise ConfigError("give at least one sampler")
         self.samplers = [SparseDepthTransform(k, spec, seed=seed, allow_fewer=True) for spec in samplers]
@@ -233,6 +237,8 @@ class TrainingTransform:
         self.seed = int(seed)
         self.epoch = 0
         self.augment = bool(augment)
+        self.photometric = bool(photometric)
+        self.prefill = str(prefill)
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -249,7 +255,7 @@ class TrainingTransform:
         if self.augment:
             if rng.random() < 0.5:
                 rgb, sparse, gt = rgb.flip(-1), sparse.flip(-1), gt.flip(-1)
-            rgb = _jitter(rgb, rng)
+            rgb = colour_dropout(photometric(rgb, rng), rng) if self.photometric else _jitter(rgb, rng)
         h, w = sparse.shape[-2:]
         ph, pw = padded_size(h, w, self.multiple)
         rgb = torch.nn.functional.pad(rgb[None], (0, pw - w, 0, ph - h), mode="replicate")[0]
@@ -257,7 +263,7 @@ class TrainingTransform:
         gt = torch.nn.functional.pad(gt, (0, pw - w, 0, ph - h))
         if not bool((sparse > 0).any()):
             raise ShapeMismatchError(f"frame {item['id']} gave no sparse sample; it has no valid depth")
-        prefill, distance = nearest_prefill(sparse[0].numpy())
+        prefill, distance = prefill_and_distance(sparse[0].numpy(), self.prefill)
         return {
             "index": index,
             "id": item["id"],

@@ -1,4 +1,4 @@
-"""The network's inputs from one frame: nearest pre-fill, distance, padding, tensors.
+"""The network's inputs from one frame: pre-fill, distance, padding, tensors.
 
 Frames whose sides are not multiples of the network's :attr:`~DepthCompletionNet.multiple`
 are padded on the right and bottom (the image by edge replication, the sparse map with
@@ -11,7 +11,9 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-__all__ = ["nearest_prefill", "padded_size", "pad_frame", "frame_inputs"]
+from ..fill import linear_fill
+
+__all__ = ["nearest_prefill", "prefill_and_distance", "padded_size", "pad_frame", "frame_inputs"]
 
 
 def nearest_prefill(sparse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -27,6 +29,15 @@ def nearest_prefill(sparse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     distance, (rows, cols) = ndimage.distance_transform_edt(sparse <= 0, return_indices=True)
     return sparse[rows, cols].astype(np.float32), distance.astype(np.float32)
+
+
+def prefill_and_distance(sparse: np.ndarray, prefill: str) -> tuple[np.ndarray, np.ndarray]:
+    """The ``prefill`` fill (``nearest`` or ``linear``, :mod:`geosparse.fill`) of an (H, W)
+    sparse map in metres and the distance in pixels to the nearest sample, both (H, W) float32."""
+    nearest, distance = nearest_prefill(sparse)
+    if prefill == "nearest":
+        return nearest, distance
+    return linear_fill(sparse).astype(np.float32), distance
 
 
 def padded_size(height: int, width: int, multiple: int) -> tuple[int, int]:
@@ -48,13 +59,14 @@ def pad_frame(rgb: np.ndarray, sparse: np.ndarray, multiple: int) -> tuple[np.nd
     return rgb, sparse
 
 
-def frame_inputs(rgb: np.ndarray, sparse: np.ndarray) -> dict[str, torch.Tensor]:
+def frame_inputs(rgb: np.ndarray, sparse: np.ndarray, prefill: str = "nearest") -> dict[str, torch.Tensor]:
     """The network's inputs of one (already padded) frame, without the batch axis.
 
     ``rgb`` (H, W, 3) uint8, ``sparse`` (H, W) float32 metres → ``rgb`` (3, H, W) in [0, 1],
-    ``sparse``, ``prefill`` (metres) and ``distance`` (pixels), each (1, H, W) float32.
+    ``sparse``, ``prefill`` (metres, by the ``prefill`` rule) and ``distance`` (pixels), each
+    (1, H, W) float32.
     """
-    prefill, distance = nearest_prefill(sparse)
+    prefill, distance = prefill_and_distance(sparse, prefill)
     return {
         "rgb": torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1))).float().div_(255.0),
         "sparse": torch.from_numpy(np.ascontiguousarray(sparse, dtype=np.float32))[None],

@@ -1,19 +1,28 @@
-"""The depth-completion network: a small U-Net over RGB, sparse depth and a nearest pre-fill.
+"""The depth-completion network: a small U-Net over RGB, sparse depth and a pre-fill of it.
 
 Inputs (all (B, C, H, W) float32, H and W multiples of :attr:`DepthCompletionNet.multiple`):
 
 - ``rgb`` (B, 3, H, W) in [0, 1];
 - ``sparse`` (B, 1, H, W) metres, 0 = no sample;
-- ``prefill`` (B, 1, H, W) metres: the depth of the nearest sample at every pixel;
+- ``prefill`` (B, 1, H, W) metres: a fill of the sparse map, by the model's
+  ``ModelConfig.prefill`` rule: ``linear`` (barycentric over the Delaunay triangles of the
+  samples, the nearest sample outside their hull) or ``nearest`` (the nearest sample's depth);
 - ``distance`` (B, 1, H, W) pixels from every pixel to its nearest sample.
 
-:func:`~geosparse.learn.inputs.nearest_prefill` computes the last two from the sparse map.
+:func:`~geosparse.learn.inputs.prefill_and_distance` computes the last two from the sparse map.
 
 Scale-free depth: every depth is divided by the median ``s`` of the sample's sparse values
 and taken as a logarithm, so the network sees ``log(d / s)`` and one model serves rooms of
 any size and sensors of any unit. The distance is divided by the mean sample spacing
 ``sqrt(H·W / K)``, so it means the same at every density. The network predicts a
 correction ``r`` to the log pre-fill; the output is ``s · exp(log(prefill / s) + r)`` metres.
+
+Uncertainty (``ModelConfig.uncertainty``): a small branch (a 3×3 layer and a 1×1 head) reads
+the full-resolution features and the correction ``r`` and predicts the log of the scale ``b``
+of a Laplace distribution of the log-depth error, ``log(truth) − log(prediction)``; training
+fits it by the Laplace negative log-likelihood (:func:`laplace_nll`), so ``b`` is the
+network's own estimate of its mean absolute log-error at every pixel. The branch's input is
+detached: learning the uncertainty does not change how the depth is learnt.
 
 Sparsity invariance (after Uhrig et al. 2017): the sparse depth also enters every encoder
 level as a mask-normalised average, ``pool(m·log d) / pool(m)`` with its support
@@ -30,7 +39,8 @@ from torch import nn
 
 from ..errors import ConfigError, ShapeMismatchError
 
-__all__ = ["ModelConfig", "DepthCompletionNet", "INPUT_CHANNELS", "ARCHITECTURE", "sparse_scale"]
+__all__ = ["ModelConfig", "DepthCompletionNet", "INPUT_CHANNELS", "ARCHITECTURE", "sparse_scale", "laplace_nll",
+           "LOG_SCALE_RANGE", "PREFILLS", "input_channels"]
 
 #: Name of this architecture in checkpoint metadata.
 ARCHITECTURE = "sparse-unet"
@@ -44,9 +54,17 @@ INPUT_CHANNELS = (
     "log(nearest prefill / s)",
     "distance to nearest sample / sqrt(H*W/K)",
 )
+#: The pre-fill rules a model can be trained with.
+PREFILLS = ("nearest", "linear")
 #: Channels of the sparse pyramid entering every coarser encoder level.
 PYRAMID_CHANNELS = ("mask-normalised log(sparse / s)", "support")
 RGB_MEAN, RGB_STD = 0.45, 0.25
+#: The Laplace scale b of the log-depth error is kept in exp(LOG_SCALE_RANGE): 0.2 % to 150 %.
+LOG_SCALE_RANGE = (-6.0, 0.4)
+#: Channels of the uncertainty branch's hidden layer.
+UNCERTAINTY_WIDTH = 16
+#: The start of log b before training: b = 0.1, a typical mean log-error of an untrained model.
+_INITIAL_LOG_SCALE = -2.3
 
 
 @dataclass(frozen=True)
@@ -57,10 +75,16 @@ class ModelConfig:
         ``len(widths)`` times, so H and W must be multiples of ``2 ** len(widths)``.
     refine : channels of the full-resolution layer that joins the decoder's output with
         the inputs before the final 1×1 convolution.
+    uncertainty : an uncertainty branch predicting the log Laplace scale of the log-depth error.
+    prefill : the fill of the sparse map the network corrects, ``linear`` or ``nearest``.
+        Checkpoints written before these two settings existed have no uncertainty and the
+        nearest pre-fill (``from_dict`` reads them so).
     """
 
     widths: tuple[int, ...] = field(default=(16, 32, 64, 96, 128))
     refine: int = 16
+    uncertainty: bool = True
+    prefill: str = "linear"
 
     def __post_init__(self) -> None:
         widths = tuple(self.widths)
@@ -68,11 +92,16 @@ class ModelConfig:
             raise ConfigError(f"model widths must be positive integers, got {self.widths!r}")
         if isinstance(self.refine, bool) or int(self.refine) != self.refine or self.refine < 1:
             raise ConfigError(f"model refine width must be a positive integer, got {self.refine!r}")
+        if self.prefill not in PREFILLS:
+            raise ConfigError(f"model prefill must be one of {', '.join(PREFILLS)}, got {self.prefill!r}")
+        if not isinstance(self.uncertainty, bool):
+            raise ConfigError(f"model uncertainty must be true or false, got {self.uncertainty!r}")
         object.__setattr__(self, "widths", tuple(int(w) for w in widths))
         object.__setattr__(self, "refine", int(self.refine))
 
     def to_dict(self) -> dict:
-        return {"widths": list(self.widths), "refine": self.refine}
+        return {"widths": list(self.widths), "refine": self.refine, "uncertainty": self.uncertainty,
+                "prefill": self.prefill}
 
     @classmethod
     def from_dict(cls, data: dict) -> ModelConfig:
@@ -80,7 +109,15 @@ class ModelConfig:
         if unknown:
             raise ConfigError(f"unknown model settings {sorted(unknown)}")
         default = cls()
-        return cls(widths=tuple(data.get("widths", default.widths)), refine=data.get("refine", default.refine))
+        return cls(widths=tuple(data.get("widths", default.widths)), refine=data.get("refine", default.refine),
+                   uncertainty=data.get("uncertainty", False), prefill=data.get("prefill", "nearest"))
+
+
+def input_channels(config: ModelConfig) -> tuple[str, ...]:
+    """The per-pixel input channels of a model with ``config``, in order."""
+    if config.prefill == "nearest":
+        return INPUT_CHANNELS
+    return tuple(c.replace("nearest prefill", f"{config.prefill} prefill") for c in INPUT_CHANNELS)
 
 
 def _conv(c_in: int, c_out: int, stride: int = 1) -> nn.Sequential:
@@ -104,7 +141,7 @@ def sparse_scale(sparse: torch.Tensor) -> torch.Tensor:
 
 
 class DepthCompletionNet(nn.Module):
-    """U-Net predicting dense metres from RGB, sparse depth, nearest pre-fill and distance.
+    """U-Net predicting dense metres from RGB, sparse depth, a pre-fill and distance.
 
     The encoder starts with a stride-2 convolution of the full-resolution inputs, so the
     U-Net itself runs from half resolution down; one full-resolution layer then joins its
@@ -129,6 +166,11 @@ class DepthCompletionNet(nn.Module):
         # start as the identity on the pre-fill: training only learns the correction
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
+        if self.config.uncertainty:
+            self.uncertainty = nn.Sequential(_conv(self.config.refine + 1, UNCERTAINTY_WIDTH),
+                                              nn.Conv2d(UNCERTAINTY_WIDTH, 1, 1))
+            nn.init.zeros_(self.uncertainty[1].weight)
+            nn.init.constant_(self.uncertainty[1].bias, _INITIAL_LOG_SCALE)
 
     @property
     def multiple(self) -> int:
@@ -139,6 +181,13 @@ class DepthCompletionNet(nn.Module):
         self, rgb: torch.Tensor, sparse: torch.Tensor, prefill: torch.Tensor, distance: torch.Tensor
     ) -> torch.Tensor:
         """(B, 1, H, W) dense depth in metres; see the module docstring for the inputs."""
+        return self.distribution(rgb, sparse, prefill, distance)[0]
+
+    def distribution(
+        self, rgb: torch.Tensor, sparse: torch.Tensor, prefill: torch.Tensor, distance: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(depth, log_scale): (B, 1, H, W) metres and (B, 1, H, W) log Laplace scale of the
+        log-depth error, clamped to :data:`LOG_SCALE_RANGE` (None without ``uncertainty``)."""
         self._check(rgb, sparse, prefill, distance)
         scale = sparse_scale(sparse)
         mask = (sparse > 0).to(sparse.dtype)
@@ -160,7 +209,13 @@ class DepthCompletionNet(nn.Module):
             y = self.decode[i](torch.cat([y, skips[i]], 1))
         y = F.interpolate(y, size=(height, width), mode="bilinear", align_corners=False)
         y = self.refine(torch.cat([y, x], 1))
-        return scale * torch.exp(log_prefill + self.head(y))
+        correction = self.head(y)
+        depth = scale * torch.exp(log_prefill + correction)
+        if not self.config.uncertainty:
+            return depth, None
+        # the uncertainty branch reads the depth's features and correction without training them
+        log_scale = self.uncertainty(torch.cat([y.detach(), correction.detach()], 1))
+        return depth, log_scale.clamp(*LOG_SCALE_RANGE)
 
     def _check(self, rgb, sparse, prefill, distance) -> None:
         if sparse.ndim != 4 or sparse.shape[1] != 1:
@@ -174,6 +229,19 @@ class DepthCompletionNet(nn.Module):
                 f"input {w}x{h} is not a multiple of {self.multiple} on each side; pad it "
                 "(geosparse.learn.pad_inputs) and crop the prediction back"
             )
+
+
+def laplace_nll(depth: torch.Tensor, log_scale: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """Mean Laplace negative log-likelihood of the log-depth error over the pixels with gt > 0.
+
+    ``|log gt − log depth| / b + log b`` (the constant log 2 left out), b = exp(log_scale). The
+    error is detached: the uncertainty channel learns how wrong the depth is without pulling the
+    depth towards where it is easy to be sure. All (B, 1, H, W); depths in metres.
+    """
+    valid = gt > 0
+    error = (torch.log(gt[valid]) - torch.log(depth[valid].clamp_min(1e-6))).abs().detach()
+    log_b = log_scale[valid]
+    return (error * torch.exp(-log_b) + log_b).mean()
 
 
 def parameter_count(model: nn.Module) -> int:

@@ -57,9 +57,10 @@ from .data import (
     check_held_out,
     check_samplers,
 )
-from .model import DepthCompletionNet, ModelConfig, parameter_count, sparse_scale
+from .model import DepthCompletionNet, ModelConfig, laplace_nll, parameter_count, sparse_scale
 
-__all__ = ["TrainConfig", "TrainResult", "train", "learning_rate", "masked_l1", "validate", "resolve_device"]
+__all__ = ["TrainConfig", "TrainResult", "train", "learning_rate", "masked_l1", "training_loss", "validate",
+           "interval_quantiles", "resolve_device"]
 
 LAST, BEST = "last.safetensors", "best.safetensors"
 PRECISIONS = ("fp32", "bf16")
@@ -89,7 +90,12 @@ class TrainConfig:
     batch : samples per step. size : (width, height) of the training frames; synthetic
         scenes are rendered at this size, larger frames of other datasets are cropped to it.
     seed : seed of the initial weights and of every random choice of the data.
-    augment : random crops (of larger frames), flips and colour jitter of the training frames.
+    augment : random crops (of larger frames), flips and colour augmentation of the training frames.
+    photometric : with ``augment``, the colour augmentation imitates real cameras (exposure,
+        white balance, blur, noise, JPEG, vignetting, colour dropout:
+        :mod:`~geosparse.learn.augment`); False: the mild colour jitter of earlier models.
+    uncertainty_weight : weight of the uncertainty channel's Laplace NLL (:func:`laplace_nll`)
+        beside the depth's L1 loss; the model must have ``uncertainty`` (the default).
     device : ``cpu`` or ``cuda``.
     scenes, validation_scenes : synthetic scenes for training (dataset seed 1) and for
         validation (dataset seed 2); for another dataset, its last ``validation_scenes``
@@ -116,6 +122,8 @@ class TrainConfig:
     scales: Sequence[int] = (1,)
     seed: int = 0
     augment: bool = True
+    photometric: bool = True
+    uncertainty_weight: float = 0.1
     device: str = "cpu"
     scenes: int = 1000
     validation_scenes: int = 32
@@ -163,6 +171,11 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
         if self.seed is None or not (_positive_int(self.seed) or self.seed == 0):
             raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if not (isinstance(self.uncertainty_weight, (int, float)) and math.isfinite(self.uncertainty_weight)
+                and self.uncertainty_weight >= 0):
+            raise ConfigError(f"uncertainty_weight must be a number >= 0, got {self.uncertainty_weight!r}")
+        if self.uncertainty_weight > 0 and not self.model.uncertainty:
+            raise ConfigError("uncertainty_weight > 0 needs a model with uncertainty; set it to 0 for a model without")
         if not (self.learning_rate > 0 and self.weight_decay >= 0):
             raise ConfigError("learning_rate must be > 0 and weight_decay >= 0")
         if not (self.workers == 0 or _positive_int(self.workers)):
@@ -220,6 +233,16 @@ def masked_l1(prediction: torch.Tensor, gt: torch.Tensor, sparse: torch.Tensor) 
     valid = gt > 0
     error = (prediction - gt).abs() / sparse_scale(sparse)
     return error[valid].mean()
+
+
+def training_loss(prediction: torch.Tensor, log_scale: torch.Tensor | None, gt: torch.Tensor,
+                  sparse: torch.Tensor, uncertainty_weight: float) -> torch.Tensor:
+    """:func:`masked_l1` of the depth plus ``uncertainty_weight`` × the Laplace NLL of its
+    uncertainty channel (:func:`~geosparse.learn.model.laplace_nll`), in float32."""
+    loss = masked_l1(prediction.float(), gt, sparse)
+    if log_scale is not None and uncertainty_weight > 0:
+        loss = loss + uncertainty_weight * laplace_nll(prediction.float(), log_scale.float(), gt)
+    return loss
 
 
 # ----------------------------------------------------------------------------- data
@@ -315,17 +338,20 @@ class _Slice(Sequence):
 
 
 def _build_data(config: TrainConfig, multiple: int, frames) -> _Data:
+    prefill = config.model.prefill
     train_parts, val_parts, description = _parts(config, frames)
     train = _Parts([
         FrameDataset(part, TrainingTransform(config.samplers, k, config.size, multiple,
-                                             seed=_part_seed(config.seed, i), augment=config.augment))
+                                             seed=_part_seed(config.seed, i), augment=config.augment,
+                                             photometric=config.photometric, prefill=prefill))
         for i, (part, k) in enumerate(train_parts)
     ])
     if len(train) < config.batch:
         raise ConfigError(f"{len(train)} training frames are fewer than one batch of {config.batch}")
     val = _Parts([
         FrameDataset(part, TrainingTransform(config.samplers, k, config.size, multiple,
-                                             seed=_part_seed(VALIDATION_SEED, i), augment=False))
+                                             seed=_part_seed(VALIDATION_SEED, i), augment=False,
+                                             prefill=prefill))
         for i, (part, k) in enumerate(val_parts)
     ])
     validation = [_collate([val[i] for i in range(j, min(j + config.batch, len(val)))])
@@ -471,6 +497,8 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
     resumed_from = state.step
     files = {name: out / name for name in (LAST, BEST, "train.csv", "curves.png", "run.json")}
     if _finished(config, state):
+        if config.model.uncertainty and (out / BEST).is_file() and "intervals" not in read_checkpoint(out / BEST).metadata:
+            _calibrate_best(out / BEST, _build_data(config, model.multiple, frames).validation, device)
         return TrainResult(out, state.step, state.best_val_mae, state.best_step, resumed_from, files)
     data = _build_data(config, model.multiple, frames)
     run_info = _run_info(config, data, model, started)
@@ -491,8 +519,9 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
                     group["lr"] = lr
                 inputs = _inputs(batch, device)
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.precision == "bf16"):
-                    prediction = model(**inputs)
-                loss = masked_l1(prediction.float(), batch["gt"].to(device), inputs["sparse"])
+                    prediction, log_scale = model.distribution(**inputs)
+                loss = training_loss(prediction, log_scale, batch["gt"].to(device), inputs["sparse"],
+                                     config.uncertainty_weight)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
@@ -535,6 +564,9 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
     except KeyboardInterrupt:
         status = "interrupted"
         raise
+    else:
+        if config.model.uncertainty and (out / BEST).is_file():
+            _calibrate_best(out / BEST, data.validation, device)
     finally:
         bar.close()
         if status == "interrupted" and (out / LAST).is_file():
@@ -547,6 +579,37 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
             "best_step": state.best_step, "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         })
     return TrainResult(out, state.step, state.best_val_mae, state.best_step, resumed_from, files)
+
+
+def interval_quantiles(model: DepthCompletionNet, batches: list[dict], device: torch.device) -> dict:
+    """The 68 % and 95 % quantiles of ``|log truth − log prediction| / b`` over the pixels with a
+    known truth of ``batches`` (the validation inputs), and how many pixels they come from.
+
+    For a Laplace error they would be ln(1/0.32) = 1.139 and ln 20 = 2.996; the real error is
+    more peaked and heavier-tailed, and the quantiles measured on validation data make the
+    predicted intervals cover what they claim (:func:`~geosparse.learn.inference.predict_distribution`).
+    """
+    model.eval()
+    ratios = []
+    with torch.no_grad():
+        for batch in batches:
+            depth, log_scale = model.distribution(**_inputs(batch, device))
+            gt = batch["gt"].to(device)
+            valid = gt > 0
+            error = (torch.log(gt[valid]) - torch.log(depth[valid])).abs() * torch.exp(-log_scale[valid])
+            ratios.append(error.cpu().numpy())
+    model.train()
+    ratios = np.concatenate(ratios)
+    q68, q95 = np.quantile(ratios, [0.68, 0.95])
+    return {"68": float(q68), "95": float(q95), "pixels": int(ratios.size)}
+
+
+def _calibrate_best(path: Path, batches: list[dict], device: torch.device) -> None:
+    """Write the validation quantiles of :func:`interval_quantiles` into the best checkpoint."""
+    checkpoint = read_checkpoint(path)
+    model = checkpoint.build_model(device, channels_last=True)
+    intervals = {**interval_quantiles(model, batches, device), "fitted_on": "the run's validation inputs"}
+    save_checkpoint(path, model, training=checkpoint.metadata.get("training"), intervals=intervals)
 
 
 def _finished(config: TrainConfig, state: _State) -> bool:
@@ -565,7 +628,10 @@ def _resume(path: Path, config: TrainConfig, model, optimizer, device) -> _State
     train_state = checkpoint.train_state
     if train_state is None:
         raise ConfigError(f"{path} holds no training state; use another --out")
-    stored, wanted = train_state.get("settings", {}), config.settings()
+    stored, wanted = dict(train_state.get("settings", {})), config.settings()
+    if isinstance(stored.get("model"), dict):  # a run from before a model setting existed has its default
+        with contextlib.suppress(ConfigError, TypeError):
+            stored["model"] = ModelConfig.from_dict(stored["model"]).to_dict()
     changed = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
     if changed:
         details = "; ".join(f"{k}: was {stored.get(k)!r}, now {wanted.get(k)!r}" for k in changed[:4])
@@ -638,9 +704,11 @@ def _write_curves(path: Path, history: list[dict]) -> None:
     loss_ax, val_ax = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     rows = [r for r in history if "samples_per_s" in r]
     if rows:
-        loss_ax.plot([r["step"] for r in rows], [r["loss"] for r in rows], color="tab:blue")
-        loss_ax.set_yscale("log")
-    loss_ax.set(xlabel="step", ylabel="training loss (L1 / sparse median)", title="training loss")
+        losses = [r["loss"] for r in rows]
+        loss_ax.plot([r["step"] for r in rows], losses, color="tab:blue")
+        if min(losses) > 0:  # the uncertainty's NLL term makes the loss negative once it is sure
+            loss_ax.set_yscale("log")
+    loss_ax.set(xlabel="step", ylabel="training loss (L1 / sparse median + w·NLL)", title="training loss")
     rows = [r for r in history if r.get("val_mae") is not None]
     if rows:
         steps = [r["step"] for r in rows]

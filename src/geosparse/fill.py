@@ -1,0 +1,138 @@
+"""Filling a sparse depth map by interpolation on the pixel grid: nearest and linear.
+
+Array functions used by the ``nearest`` and ``linear`` completion backends
+(:mod:`geosparse.completion.interpolation`) and by the learned model's inputs
+(:mod:`geosparse.learn.inputs`).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import Delaunay, QhullError
+
+__all__ = ["nearest_fill", "linear_fill", "boundary_pixels"]
+
+
+def nearest_fill(sparse: np.ndarray) -> np.ndarray:
+    """(H, W) float32: every pixel takes the value of its nearest positive pixel (Euclidean)."""
+    _, (rows, cols) = ndimage.distance_transform_edt(sparse <= 0, return_indices=True)
+    return sparse[rows, cols]
+
+
+@numba.njit(cache=True)
+def boundary_pixels(known: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the known pixels with at least one of their 8 neighbours unknown or outside
+    the image (all of them when the known pixels are sparse)."""
+    h, w = known.shape
+    out = np.zeros((h, w), dtype=np.bool_)
+    for i in range(h):
+        for j in range(w):
+            if not known[i, j]:
+                continue
+            for o in range(9):
+                ni, nj = i + o // 3 - 1, j + o % 3 - 1
+                if not (0 <= ni < h and 0 <= nj < w) or not known[ni, nj]:
+                    out[i, j] = True
+                    break
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _edge(ax, ay, bx, by, x, y):
+    """Twice the signed area of (a, b, (x, y)): > 0 left of a→b (exact in int64)."""
+    return (bx - ax) * (y - ay) - (by - ay) * (x - ax)
+
+
+@numba.njit(cache=True, inline="always")
+def _owns(ax, ay, bx, by, open_edge):
+    """Whether the triangle on the left of a→b writes the pixels lying exactly on that edge:
+    always on the hull or beside a flat triangle, else by the edge's direction, a rule that
+    gives a shared edge (run b→a by the other triangle) to exactly one of its two triangles."""
+    return open_edge or by > ay or (by == ay and bx < ax)
+
+
+@numba.njit(cache=True, inline="always")
+def _span(ax, ay, bx, by, owns, y, lo, hi):
+    """Narrow the columns [lo, hi] of row y to those left of a→b (on it too if it owns it)."""
+    dy, c = by - ay, (bx - ax) * (y - ay) + (by - ay) * ax  # edge value at column x: c − dy·x
+    if dy == 0:
+        return (lo, hi) if c > 0 or (c == 0 and owns) else (1, 0)
+    if dy > 0:  # c − dy·x ≥ 0 (or > 0) ⇔ x ≤ c / dy
+        return lo, min(hi, c // dy if owns else (c - 1) // dy)
+    e = -dy  # c + e·x ≥ 0 (or > 0) ⇔ x ≥ −c / e
+    return max(lo, -(c // e) if owns else -((c - 1) // e)), hi
+
+
+@numba.njit(cache=True)
+def _rasterise(simplices, neighbours, cols, rows, values, known, out):
+    """Write into ``out`` (H, W) float32 the barycentric blend of each triangle's corners at
+    the unknown pixels it covers; every pixel inside the hull is covered by exactly one
+    triangle (vertices and pixels are integers, so the edge tests are exact)."""
+    n = simplices.shape[0]
+    area = np.empty(n, dtype=np.int64)
+    for t in range(n):
+        a, b, c = simplices[t, 0], simplices[t, 1], simplices[t, 2]
+        area[t] = _edge(cols[a], rows[a], cols[b], rows[b], cols[c], rows[c])
+    for t in range(n):
+        if area[t] == 0:  # a flat triangle covers no pixel; its neighbours own their shared edges
+            continue
+        v = simplices[t].copy()
+        across = neighbours[t].copy()  # across[k]: the triangle opposite vertex k
+        if area[t] < 0:  # make the corners counter-clockwise (edges' left side inside)
+            v[1], v[2] = v[2], v[1]
+            across[1], across[2] = across[2], across[1]
+        twice_area = abs(area[t])
+        ax, ay, bx, by, cx, cy = cols[v[0]], rows[v[0]], cols[v[1]], rows[v[1]], cols[v[2]], rows[v[2]]
+        za, zb, zc = values[v[0]], values[v[1]], values[v[2]]
+        own_ab = _owns(ax, ay, bx, by, across[2] < 0 or area[across[2]] == 0)
+        own_bc = _owns(bx, by, cx, cy, across[0] < 0 or area[across[0]] == 0)
+        own_ca = _owns(cx, cy, ax, ay, across[1] < 0 or area[across[1]] == 0)
+        x0, x1 = min(ax, bx, cx), max(ax, bx, cx)
+        for y in range(min(ay, by, cy), max(ay, by, cy) + 1):
+            lo, hi = _span(ax, ay, bx, by, own_ab, y, x0, x1)
+            lo, hi = _span(bx, by, cx, cy, own_bc, y, lo, hi)
+            lo, hi = _span(cx, cy, ax, ay, own_ca, y, lo, hi)
+            for x in range(lo, hi + 1):
+                if known[y, x]:
+                    continue
+                wa = _edge(bx, by, cx, cy, x, y)
+                wb = _edge(cx, cy, ax, ay, x, y)
+                wc = twice_area - wa - wb
+                out[y, x] = (wa * za + wb * zb + wc * zc) / twice_area
+
+
+def linear_fill(sparse: np.ndarray) -> np.ndarray:
+    """(H, W) float32 barycentric interpolation over the Delaunay triangulation of the positive
+    pixels; the nearest positive pixel outside their convex hull, or everywhere when fewer than
+    three or all collinear. Positive pixels keep their values.
+
+    Only the positive pixels next to a missing one (or to the image border) are triangulated:
+    every Delaunay triangle of all the positive pixels that covers a missing pixel has its
+    corners among them (a corner whose 8 neighbours are all positive has a circumcircle of
+    radius < 0.77 px, whose triangle holds no other pixel), and it is a Delaunay triangle of
+    the subset as well (its empty circle stays empty), so the missing pixels get the same
+    triangles — where the triangulation is unique: with four or more co-circular corners, as on
+    the pixel grid, either diagonal is Delaunay and the choice is Qhull's. For sparse input
+    the subset is all of them, in the same order: the same triangulation as scipy's
+    ``LinearNDInterpolator`` on the points.
+    """
+    sparse = np.ascontiguousarray(sparse, dtype=np.float32)
+    known = sparse > 0
+    dense = nearest_fill(sparse)
+    if known.all():
+        return dense
+    rows, cols = np.nonzero(boundary_pixels(known))
+    if rows.size < 3:
+        return dense
+    try:
+        triangulation = Delaunay(np.column_stack([rows, cols]).astype(np.float64))
+    except QhullError:  # all points on one line: no triangle to interpolate in
+        return dense
+    values = sparse[rows, cols].astype(np.float64)
+    _rasterise(
+        triangulation.simplices, triangulation.neighbors, cols.astype(np.int64), rows.astype(np.int64),
+        values, known, dense,
+    )  # fmt: skip
+    return dense

@@ -1,0 +1,388 @@
+"""The fast paths of the completion backends against their references.
+
+- ``colorization`` with ``solver=multigrid`` (GMRES + the grid multigrid of
+  :mod:`geosparse.completion.multigrid`) against the direct sparse solve of the same system;
+- ``linear`` (triangles rasterised on the pixel grid, dense input triangulated only at its
+  holes) against scipy's ``LinearNDInterpolator``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import sparse as sp
+from scipy.interpolate import LinearNDInterpolator
+from scipy.spatial import Delaunay
+
+from geosparse.completion import get_backend
+from geosparse.completion import multigrid as mg
+from geosparse.completion.colorization import (
+    affinity_weights,
+    colorization_affinity,
+    colorization_system,
+    grey_level,
+)
+from geosparse.completion.interpolation import boundary_pixels, linear_fill, nearest_fill
+from geosparse.errors import ConfigError
+
+
+# ----------------------------------------------------------------------------- frames
+def _scene(h, w, n, seed, noise=25):
+    """A textured image with edges (so that the affinities vary over orders of magnitude) and
+    n sparse depths."""
+    rng = np.random.default_rng(seed)
+    rows, cols = np.mgrid[0:h, 0:w]
+    grey = 60 + 120 * (cols > w // 3) + 50 * (rows > h // 2) + rng.integers(0, noise + 1, (h, w))
+    rgb = np.repeat(np.clip(grey, 0, 255)[..., None], 3, axis=2).astype(np.uint8)
+    sparse = np.zeros((h, w), np.float32)
+    flat = rng.choice(h * w, size=n, replace=False)
+    sparse.ravel()[flat] = rng.uniform(0.5, 5.0, size=n).astype(np.float32)
+    return rgb, sparse
+
+
+def _direct(rgb, sparse):
+    """float64 direct solve of L_uu u = −L_uk k (the reference system, as built before)."""
+    known = sparse.ravel() > 0
+    values = sparse.ravel().astype(np.float64)
+    laplacian = sp.identity(known.size, format="csr") - colorization_affinity(grey_level(rgb))
+    rows = laplacian[~known]
+    unknown = sp.linalg.spsolve(rows[:, ~known].tocsc(), -(rows[:, known] @ values[known]))
+    dense = values.copy()
+    dense[~known] = unknown
+    return dense.reshape(sparse.shape), rows[:, ~known], -(rows[:, known] @ values[known])
+
+
+def _stencil_matrix(stencil):
+    """The (H·W, H·W) CSR matrix of an (H, W, 9) stencil, pixels in raster order."""
+    return sp.csr_matrix(mg._dense_matrix(stencil))
+
+
+# ----------------------------------------------------------------------------- colorization system
+@pytest.mark.parametrize("shape", [(9, 13), (1, 17), (17, 1), (2, 2), (24, 31)])
+def test_affinity_weights_are_the_sparse_affinity_before_normalisation(shape):
+    rgb, _ = _scene(*shape, 1, seed=4)
+    grey = grey_level(rgb)
+    weights = affinity_weights(grey)
+    normalised = weights / weights.sum(axis=2, keepdims=True)
+    expected = colorization_affinity(grey).toarray()
+    np.testing.assert_allclose(_stencil_matrix(normalised).toarray(), expected, rtol=1e-12, atol=1e-15)
+    assert np.all(weights[..., 4] == 0)
+
+
+def test_the_affinity_is_not_symmetric():
+    # the reason for a non-symmetric solver: a_rs uses c_r and a_sr uses c_s
+    grey = grey_level(_scene(20, 24, 1, seed=0)[0])
+    weights = _stencil_matrix(affinity_weights(grey)).toarray()
+    assert np.abs(weights - weights.T).max() > 0.5
+
+
+def test_colorization_system_is_the_sliced_laplacian():
+    rgb, sparse = _scene(15, 22, 9, seed=2)
+    stencil, rhs = colorization_system(grey_level(rgb), sparse)
+    _, system, expected_rhs = _direct(rgb, sparse)
+    known = sparse.ravel() > 0
+    full = _stencil_matrix(stencil).toarray()
+    np.testing.assert_allclose(full[np.ix_(~known, ~known)], system.toarray(), rtol=1e-12, atol=1e-15)
+    assert not full[np.ix_(~known, known)].any()  # the couplings to known pixels went to the right side
+    np.testing.assert_array_equal(full[np.ix_(known, known)], np.eye(known.sum()))
+    np.testing.assert_allclose(rhs[1:-1, 1:-1].ravel()[~known], expected_rhs, rtol=1e-12)
+    assert not rhs[1:-1, 1:-1].ravel()[known].any() and not rhs[0].any() and not rhs[:, -1].any()
+
+
+# ----------------------------------------------------------------------------- multigrid pieces
+def _poisson(h, w, fixed):
+    """5-point Laplacian with Dirichlet pixels, as a stencil (identity rows, no coupling to them)."""
+    stencil = np.zeros((h, w, 9))
+    stencil[..., 4] = 4.0
+    rows, cols = np.mgrid[0:h, 0:w]
+    for o in (1, 3, 5, 7):
+        nr, nc = rows + o // 3 - 1, cols + o % 3 - 1
+        inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
+        to_fixed = np.zeros_like(inside)
+        to_fixed[inside] = fixed[nr[inside], nc[inside]]
+        stencil[..., o] = np.where(inside & ~to_fixed, -1.0, 0.0)
+    stencil[fixed] = 0.0
+    stencil[fixed, 4] = 1.0
+    return stencil
+
+
+def _padded(values):
+    out = np.zeros((values.shape[0] + 2, values.shape[1] + 2))
+    out[1:-1, 1:-1] = values
+    return out
+
+
+@pytest.mark.parametrize("shape", [(33, 33), (40, 57)])
+def test_v_cycle_converges_fast_on_a_poisson_problem(shape):
+    h, w = shape
+    fixed = np.zeros(shape, bool)
+    fixed[0] = True
+    stencil = _poisson(h, w, fixed)
+    hierarchy = mg.build_hierarchy(stencil, fixed)
+    assert hierarchy.levels >= 3
+    rng = np.random.default_rng(0)
+    b = _padded(np.where(fixed, 0.0, rng.standard_normal(shape)))
+    x, r = np.zeros_like(b), np.zeros_like(b)
+    norms = []
+    for _ in range(6):
+        mg._residual(stencil, x, b, r)
+        norms.append(np.linalg.norm(r))
+        x += mg.v_cycle(hierarchy, r, np.zeros_like(b))
+    # about 0.1 per cycle for black-box multigrid with ILU smoothing on Poisson
+    assert norms[-1] / norms[0] < 0.3**5
+
+
+def test_small_grids_are_solved_exactly_on_the_coarsest_level():
+    rgb, sparse = _scene(12, 15, 4, seed=1)  # 180 pixels ≤ COARSEST: a single, dense level
+    stencil, rhs = colorization_system(grey_level(rgb), sparse)
+    hierarchy = mg.build_hierarchy(stencil, sparse > 0)
+    assert hierarchy.levels == 1
+    x = mg.v_cycle(hierarchy, rhs, np.zeros_like(rhs))
+    reference, _, _ = _direct(rgb, sparse)
+    np.testing.assert_allclose(x[1:-1, 1:-1][sparse == 0], reference[sparse == 0], rtol=1e-9)
+
+
+@pytest.mark.parametrize("shape", [(1, 40), (40, 1)])
+def test_ilu_of_a_single_line_is_the_exact_factorisation(shape):
+    rgb, sparse = _scene(*shape, 3, seed=5)
+    stencil, rhs = colorization_system(grey_level(rgb), sparse)
+    lower, upper = mg.incomplete_lu(stencil)
+    x = np.zeros_like(rhs)
+    mg._ilu_solve(lower, upper, rhs, x)  # a tridiagonal matrix has no fill: ILU(0) is LU
+    residual = np.zeros_like(rhs)
+    mg._residual(stencil, x, rhs, residual)
+    assert np.abs(residual).max() < 1e-6 * np.abs(rhs).max()  # float32 factors
+
+
+def test_gmres_stops_on_the_stated_relative_residual():
+    rgb, sparse = _scene(40, 52, 12, seed=3)
+    stencil, rhs = colorization_system(grey_level(rgb), sparse)
+    hierarchy = mg.build_hierarchy(stencil, sparse > 0)
+    shape = rhs.shape
+
+    def apply(v):
+        out = np.zeros(shape)
+        mg.apply_stencil(stencil, v.reshape(shape), out)
+        return out.ravel()
+
+    def precondition(v):
+        return mg.v_cycle(hierarchy, v.reshape(shape), np.zeros(shape)).ravel()
+
+    iterations = []
+    for tol in (1e-4, 1e-7, 1e-10):
+        result = mg.gmres(apply, precondition, rhs.ravel(), np.zeros(rhs.size), tol, 500, restart=8)
+        explicit = np.linalg.norm(rhs.ravel() - apply(result.x)) / np.linalg.norm(rhs)
+        assert result.converged and result.residual <= tol
+        assert explicit == pytest.approx(result.residual, rel=1e-6)
+        iterations.append(result.iterations)
+    assert iterations == sorted(iterations) and iterations[-1] > 8  # restarts were exercised
+    capped = mg.gmres(apply, precondition, rhs.ravel(), np.zeros(rhs.size), 1e-12, 2, restart=8)
+    assert not capped.converged and capped.iterations == 2 and capped.residual > 1e-12
+
+
+#: A faint texture (grey levels 60–63 on the flat parts) on which the restriction from Lᵀ,
+#: divided by the bare collapsed diagonals, had weights up to 132 and a negative coarse diagonal:
+#: the V-cycle on its own grew the residual 1e18-fold a cycle, and GMRES stagnated at a relative
+#: residual of 2 after one restart cycle (1 of 450 such frames; 5 of 108 synthetic sensor units).
+FAINT = dict(h=48, w=64, n=30, seed=5, noise=3)
+
+
+@pytest.mark.parametrize("frame", [FAINT, dict(h=40, w=52, n=12, seed=3, noise=25)])
+def test_transfer_weights_are_non_negative_and_sum_to_at_most_one(frame):
+    rgb, sparse = _scene(**frame)
+    stencil, _ = colorization_system(grey_level(rgb), sparse)
+    hierarchy = mg.build_hierarchy(stencil, sparse > 0)
+    assert hierarchy.levels >= 3
+    assert (mg.transposed(stencil).sum(axis=2) < -0.5).any()  # columns that cancel their diagonal
+    for weights in hierarchy.interpolations + hierarchy.restrictions:
+        assert weights.min() >= 0.0 and weights.sum(axis=2).max() <= 1.0 + 1e-12
+    for coarse in hierarchy.stencils[1:]:
+        assert coarse[..., 4].min() > 0.0
+
+
+def test_v_cycle_contracts_on_its_own_where_unbounded_weights_diverged():
+    rgb, sparse = _scene(**FAINT)
+    stencil, b = colorization_system(grey_level(rgb), sparse)
+    hierarchy = mg.build_hierarchy(stencil, sparse > 0)
+    x, r = np.zeros_like(b), np.zeros_like(b)
+    norms = []
+    for _ in range(7):
+        mg._residual(stencil, x, b, r)
+        norms.append(np.linalg.norm(r))
+        x += mg.v_cycle(hierarchy, r, np.zeros_like(b))
+    assert all(later < earlier for earlier, later in zip(norms, norms[1:]))
+    assert norms[-1] / norms[0] < 1e-2  # ≈ 1.6e-3 in 6 cycles
+
+
+# ----------------------------------------------------------------------------- colorization solvers
+@pytest.mark.parametrize(
+    "shape, n, noise",
+    [((48, 64), 20, 25), ((37, 53), 9, 25), ((64, 23), 5, 25), ((1, 300), 3, 0), ((300, 1), 3, 0)],
+)
+def test_multigrid_colorization_agrees_with_the_direct_solve(shape, n, noise):
+    # (on a single line a noisy texture makes chains of one-way couplings and a system whose
+    # condition number reaches 1e12, where no residual bounds the error: the thin frames are flat
+    # on either side of their edge)
+    rgb, sparse = _scene(*shape, n, seed=shape[0], noise=noise)
+    reference, _, _ = _direct(rgb, sparse)
+    tight = get_backend("colorization:tol=1e-10").complete(rgb, sparse)
+    # float32 output: agreement to its rounding once the residual is 1e-10
+    np.testing.assert_allclose(tight, reference, rtol=2e-6, atol=1e-6)
+    default = get_backend("colorization").complete(rgb, sparse)
+    assert np.abs(default - reference).max() < 1e-3  # tol 1e-6: well under a millimetre here
+    np.testing.assert_array_equal(default[sparse > 0], sparse[sparse > 0])
+
+
+def test_multigrid_colorization_converges_where_the_v_cycle_diverged():
+    rgb, sparse = _scene(**FAINT)
+    reference, _, _ = _direct(rgb, sparse)
+    default = get_backend("colorization").complete(rgb, sparse)
+    assert np.abs(default - reference).max() < 1e-4  # 2.6e-5 at tol 1e-6
+    tight = get_backend("colorization:solver=multigrid,tol=1e-10").complete(rgb, sparse)
+    np.testing.assert_allclose(tight, reference, rtol=2e-6, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_multigrid_colorization_on_the_synthetic_sensor_units_that_stagnated():
+    # the four failures of 576 units of the synthetic-room evaluation (≈ 10 s: 4 direct solves)
+    from geosparse.datasets import open_dataset
+    from geosparse.evaluation.units import draw_unit_sample, prepare_frame
+
+    dataset = open_dataset("synthetic", frames=9, seed=0, width=320, height=240, protocol="sensor")
+    for position, k in ((0, 100), (2, 300), (5, 300), (8, 300)):
+        frame, normals, _ = prepare_frame(dataset, position, "depth")
+        drawn = draw_unit_sample(frame, normals, k, "poisson-disk:weight=geometry", 0, "depth")
+        direct = get_backend("colorization:solver=direct").complete(frame.rgb, drawn.depth)
+        default = get_backend("colorization").complete(frame.rgb, drawn.depth)
+        difference = np.abs(default - direct)[drawn.depth == 0]
+        assert np.isfinite(direct).all()
+        # measured: 99th percentile 0.13–0.75 mm, largest 0.8–2.3 mm
+        assert np.percentile(difference, 99) < 2e-3 and difference.max() < 1e-2, frame.id
+
+
+def test_colorization_solvers_and_their_default():
+    assert get_backend("colorization").solver == "multigrid"
+    rgb, sparse = _scene(20, 28, 10, seed=3)
+    direct = get_backend("colorization:solver=direct").complete(rgb, sparse)
+    multigrid = get_backend("colorization:solver=multigrid,tol=1e-10").complete(rgb, sparse)
+    np.testing.assert_allclose(multigrid, direct, atol=1e-5)
+
+
+def test_multigrid_colorization_that_does_not_converge_says_so():
+    rgb, sparse = _scene(48, 64, 6, seed=1)
+    with pytest.raises(
+        ConfigError, match="multigrid GMRES reached a relative residual of .* in 1 iterations"
+    ):
+        get_backend("colorization:tol=1e-12,max_iter=1").complete(rgb, sparse)
+
+
+def test_all_pixels_known_is_returned_as_is():
+    rgb, _ = _scene(8, 9, 1, seed=0)
+    sparse = np.linspace(1, 2, 72, dtype=np.float32).reshape(8, 9)
+    for spec in ("colorization", "linear"):
+        np.testing.assert_array_equal(get_backend(spec).complete(rgb, sparse), sparse)
+
+
+# ----------------------------------------------------------------------------- linear
+def _scipy_linear(sparse):
+    """LinearNDInterpolator over the positive pixels, nearest outside the hull (the old backend)."""
+    rows, cols = np.nonzero(sparse > 0)
+    h, w = sparse.shape
+    pixels = np.mgrid[0:h, 0:w].reshape(2, -1).T.astype(np.float64)
+    inside = LinearNDInterpolator(
+        np.column_stack([rows, cols]).astype(np.float64), sparse[rows, cols].astype(np.float64)
+    )(pixels).reshape(h, w)
+    return np.where(np.isnan(inside), nearest_fill(sparse), inside)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), h=st.integers(3, 40), w=st.integers(3, 40), n=st.integers(3, 60))
+def test_linear_matches_scipy_on_sparse_points(seed, h, w, n):
+    rng = np.random.default_rng(seed)
+    sparse = np.zeros((h, w), np.float32)
+    n = min(n, h * w // 3)
+    sparse.ravel()[rng.choice(h * w, size=n, replace=False)] = rng.uniform(0.5, 5.0, n).astype(np.float32)
+    rows, cols = np.nonzero(sparse)
+    if np.linalg.matrix_rank(np.column_stack([rows - rows[0], cols - cols[0]])) < 2:
+        return  # collinear: both fall back to nearest (test_completion checks that)
+    if boundary_pixels(sparse > 0).sum() < n:
+        return  # a point with its 8 neighbours given is not triangulated: the dense-input tests' case
+    np.testing.assert_allclose(linear_fill(sparse), _scipy_linear(sparse), rtol=1e-5)
+
+
+def test_linear_pixels_on_shared_edges_and_the_hull():
+    # corners and centre of a square: every pixel of the two diagonals lies on a triangle edge,
+    # those of the square's sides on the hull
+    sparse = np.zeros((21, 21), np.float32)
+    for (r, c), z in zip([(0, 0), (0, 20), (20, 0), (20, 20), (10, 10)], [1.0, 2.0, 3.0, 5.0, 4.0]):
+        sparse[r, c] = z
+    np.testing.assert_allclose(linear_fill(sparse), _scipy_linear(sparse), rtol=1e-6)
+    # a plane through lattice points on many edges is reproduced everywhere inside the hull
+    rows, cols = np.mgrid[0:30, 0:41]
+    plane = (1 + 0.01 * rows + 0.02 * cols).astype(np.float32)
+    sparse = np.where((rows % 6 == 0) & (cols % 8 == 0), plane, 0).astype(np.float32)
+    np.testing.assert_allclose(linear_fill(sparse)[:25, :41], plane[:25, :41], rtol=1e-6)
+
+
+def _in_circle(a, b, c, d):
+    """> 0 where the points d (N, 2) lie strictly inside the circle through a, b, c (int64, exact)."""
+    rows = [p - d for p in (a, b, c)]
+    m = [np.stack([r[:, 0], r[:, 1], r[:, 0] ** 2 + r[:, 1] ** 2], axis=1) for r in rows]
+    det = (
+        m[0][:, 0] * (m[1][:, 1] * m[2][:, 2] - m[1][:, 2] * m[2][:, 1])
+        - m[0][:, 1] * (m[1][:, 0] * m[2][:, 2] - m[1][:, 2] * m[2][:, 0])
+        + m[0][:, 2] * (m[1][:, 0] * m[2][:, 1] - m[1][:, 1] * m[2][:, 0])
+    )
+    orientation = np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+    return det * orientation
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_linear_on_dense_input_interpolates_in_delaunay_triangles_of_all_points(seed):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(12, 36, 2)
+    depth = (1 + rng.random((h, w))).astype(np.float32)
+    holes = rng.random((h, w)) < [0.05, 0.2, 0.5][seed % 3]
+    holes[rng.integers(0, h), :] = seed % 2 == 0  # a missing row reaching both borders, sometimes
+    sparse = np.where(holes, 0, depth).astype(np.float32)
+    dense = linear_fill(sparse)
+    # 1. what was triangulated: the valid pixels next to a hole or the border, no more
+    subset = boundary_pixels(sparse > 0)
+    assert subset.sum() < (sparse > 0).sum() or holes.mean() > 0.4
+    rows, cols = np.nonzero(subset)
+    points = np.column_stack([rows, cols]).astype(np.int64)
+    triangulation = Delaunay(points.astype(np.float64))
+    hr, hc = np.nonzero(holes)
+    simplex = triangulation.find_simplex(np.column_stack([hr, hc]).astype(np.float64))
+    values = LinearNDInterpolator(triangulation, sparse[rows, cols].astype(np.float64))(
+        np.column_stack([hr, hc])
+    )
+    inside = simplex >= 0
+    np.testing.assert_allclose(dense[hr[inside], hc[inside]], values[inside], rtol=1e-5)
+    # 2. every triangle used is a Delaunay triangle of all valid pixels (empty circumcircle),
+    # and where no other pixel lies on its circle (a unique triangulation) the value is scipy's
+    everything = np.argwhere(sparse > 0).astype(np.int64)
+    full = _scipy_linear(sparse)
+    for t in np.unique(simplex[inside]):
+        a, b, c = points[triangulation.simplices[t]]
+        test = _in_circle(a, b, c, everything)
+        assert not (test > 0).any()
+        if (test == 0).sum() == 3:
+            mine = inside & (simplex == t)
+            np.testing.assert_allclose(dense[hr[mine], hc[mine]], full[hr[mine], hc[mine]], rtol=1e-5)
+    # 3. outside the hull: the nearest valid pixel, as before
+    np.testing.assert_array_equal(
+        dense[hr[~inside], hc[~inside]], nearest_fill(sparse)[hr[~inside], hc[~inside]]
+    )
+
+
+def test_boundary_pixels():
+    known = np.ones((5, 6), bool)
+    known[2, 3] = False
+    expected = np.zeros((5, 6), bool)
+    expected[[0, -1], :] = expected[:, [0, -1]] = True
+    expected[1:4, 2:5] = True
+    expected[2, 3] = False
+    np.testing.assert_array_equal(boundary_pixels(known), expected)
