@@ -290,6 +290,7 @@ def main() -> None:
     parser.add_argument("--only", help="run only these evaluations (comma separated: synthetic-gt, synthetic-sensor, real, real-640x480, real-val)")
     parser.add_argument("--train-only", help="train only these settings (comma separated names of TRAINING) and stop: "
                         "lets several processes train side by side")
+    parser.add_argument("--eval-frames", type=int, help="held-out synthetic rooms to evaluate on (default 24)")
     parser.add_argument("--cache", type=Path, help="folder of rendered training scenes (default OUT/cache)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--precision", default="fp32", choices=("fp32", "bf16"),
@@ -301,6 +302,8 @@ def main() -> None:
     budget = QUICK if args.quick else FULL
     if args.budget:
         budget = Budget(**{**budget.__dict__, "steps": args.budget})
+    if args.eval_frames:
+        budget = Budget(**{**budget.__dict__, "eval_frames": args.eval_frames})
     out = args.out
     train_configs = training_configs(out, budget, args)
     for name, config in train_configs.items():
