@@ -37,6 +37,7 @@ from ..io import atomic_write
 from ..outputs import LOCK_FILE, OutputSet, exclusive
 from ..samplers import SparseSample, check_sampler_spec
 from .config import FIXED_SETTINGS, EvaluationConfig
+from .edges import edge_metrics
 from .metrics import calibration_metrics, coverage, depth_metrics, evaluation_mask, sample_error
 from .records import record_problem
 from .resume import changed_settings, read_settings
@@ -136,6 +137,14 @@ def _calibration(ctx: UnitContext) -> dict:
         )
     return fields
 
+
+
+@register_measure("edges")
+def _edges(ctx: UnitContext) -> dict:
+    """Depth-edge errors on the pixels of the MAE (:func:`~geosparse.evaluation.edges.edge_metrics`):
+    iBims-1 ``eps_acc``, ``eps_comp`` (pixels) and the MAE / RMSE in and off the band around the
+    GT's discontinuities (metres); NaN (``null``) where the GT has no edge."""
+    return edge_metrics(ctx.prediction, ctx.frame.gt, ctx.metric_mask)
 
 # ----------------------------------------------------------------------------- results file
 class ResultsStore:
