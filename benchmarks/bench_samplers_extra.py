@@ -1,7 +1,7 @@
 """Time per VGA frame of every registered sampler, against its old implementation, uniform and
 geometry in the same run.
 
-Uses the real frames of ``../shared/data/rgbd`` (METHOD §8), at one numba thread by default
+Uses the real frames of ``../shared/data/rgbd`` (docs/method.md, Data), at one numba thread by default
 (the samplers' kernels are serial; the normals are not). For every sampler it prints the
 median and the minimum over ``--repeats`` runs of
 
@@ -36,7 +36,7 @@ from geosparse.evaluation.metrics import coverage_distance
 from geosparse.io import load_depth, load_rgb
 from geosparse.samplers.draws import weighted_without_replacement
 
-FRAMES = {  # folder: (colour file, depth units per metre, intrinsics preset) — METHOD §8
+FRAMES = {  # folder: (colour file, depth units per metre, intrinsics preset) — docs/method.md, Data
     "nyu_raw": ("color.png", 1000.0, "nyu-depth"),
     "tum": ("color.png", 5000.0, "tum"),
     "sun": ("color.jpg", 1000.0, "primesense"),

@@ -4,7 +4,7 @@ For every frame, the hole fraction (pixels without depth) is measured as a funct
 incidence angle θ and of the distance. A hole has no depth and no normal of its own, so both
 come from the surrounding valid depth: holes are filled with the nearest valid depth, and
 normals are estimated on the filled map with a wide PCA window (``--window``). The same
-procedure runs on the real frames in ``../shared/data/rgbd`` (NYU raw, TUM, SUN; METHOD §8)
+procedure runs on the real frames in ``../shared/data/rgbd`` (NYU raw, TUM, SUN; docs/method.md, Data)
 and on the simulated raw depth of synthetic scenes, so both sides share its biases; for the
 simulation the curve from the true geometry is shown as well.
 
@@ -37,7 +37,7 @@ from geosparse.viz import new_figure, save_figure
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rgbd"
 
-#: (folder, depth PNG units per metre, intrinsics preset) — METHOD §8
+#: (folder, depth PNG units per metre, intrinsics preset) — docs/method.md, Data
 REAL_FRAMES = [("nyu_raw", 1000.0, "nyu-depth"), ("tum", 5000.0, "tum"), ("sun", 1000.0, "primesense")]
 
 ANGLE_EDGES = np.arange(0, 91, 10)
@@ -282,7 +282,7 @@ def _masked_fraction(c: HoleCounts, attr: str) -> np.ndarray:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--data", type=Path, default=DATA, help="folder with nyu_raw/, tum/, sun/ (METHOD §8)"
+        "--data", type=Path, default=DATA, help="folder with nyu_raw/, tum/, sun/ (docs/method.md, Data)"
     )
     parser.add_argument("--scenes", type=int, default=12, help="synthetic scenes to simulate")
     parser.add_argument("--seed", type=int, default=1000)

@@ -1,4 +1,4 @@
-"""Back-projection against METHOD §2 step 1: X = (u − cx)·Z/fx, Y = (v − cy)·Z/fy, Z = D(u, v)."""
+"""Back-projection against docs/method.md, The sampler: X = (u − cx)·Z/fx, Y = (v − cy)·Z/fy, Z = D(u, v)."""
 
 from __future__ import annotations
 

@@ -199,7 +199,7 @@ def test_ensemble_is_the_per_pixel_lower_median_of_its_runs(pipe):
 
 
 def _reference_guided_trajectory(pipe, rgb, sparse, *, seed, steps, lr_latent, lr_affine):
-    """Marigold-DC's guided DDIM steps written out from METHOD §4, in float64; (latent, s, t) after each.
+    """Marigold-DC's guided DDIM steps written out from docs/method.md, Marigold-DC, in float64; (latent, s, t) after each.
 
     Deliberately slow and independent of the backend: it uses the pipeline's networks (cast to
     float64) and nothing else from diffusers or geosparse — its own noise schedule, x̂0 and ε̂

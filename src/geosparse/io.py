@@ -6,7 +6,7 @@ Depth in memory is always float32 metres with 0 = missing. On disk:
 - ``.npy``: float metres (integer arrays are divided by ``scale``). Float data is metres
   already: a ``scale`` given for it raises, it is never applied.
 - NYU raw Kinect ``.pgm``: 16-bit values stored little-endian despite the PGM header,
-  2047 = no measurement, ``metres = 351.3 / (1092.5 − value)`` (METHOD §5); takes no ``scale``.
+  2047 = no measurement, ``metres = 351.3 / (1092.5 − value)`` (docs/method.md, Data); takes no ``scale``.
 
 Readers refuse images and arrays of more than :func:`max_pixels` pixels before decoding them
 (a header can claim 30000×30000 in a few bytes); the environment variable

@@ -1,4 +1,4 @@
-"""PCA surface normals and curvature of a depth map (METHOD §2, steps 1–3).
+"""PCA surface normals and curvature of a depth map (docs/method.md, The sampler).
 
 For every pixel i with depth, the neighbours N(i) are the valid pixels of a k×k window
 centred on i (window mode) or the valid pixels whose points lie within a metric radius ρ of
@@ -54,7 +54,7 @@ DEGENERACY_RATIO = 1e-9
 
 @dataclass(frozen=True)
 class NormalOptions:
-    """How the neighbourhood N(i) of a pixel is chosen (METHOD §2, step 2).
+    """How the neighbourhood N(i) of a pixel is chosen (docs/method.md, The sampler).
 
     window : odd k ≥ 3, the k×k pixel window of window mode (ignored when ``radius`` is set).
     radius : metric radius ρ in metres, at most :data:`MAX_RADIUS_M`; switches to radius mode.

@@ -1,4 +1,4 @@
-"""Geometric reliability score of each pixel (METHOD §2, step 4).
+"""Geometric reliability score of each pixel (docs/method.md, The sampler).
 
 ``r_i = cos^β θ_i`` with ``cos θ_i = |n_iᵀ v_i|``, n_i the PCA normal and v_i = p_i/‖p_i‖
 the viewing ray. A surface facing the camera scores 1, one seen edge-on scores 0, and a
@@ -20,7 +20,7 @@ from .reliability_terms import ReliabilityTerms
 
 __all__ = ["reliability", "angle_score", "DEFAULT_BETA", "Beta", "ReliabilityOptions"]
 
-#: Default exponent β. The paper gives none; METHOD's provisional 2 was replaced by the β sweep
+#: Default exponent β. The paper gives none; the provisional 2 was replaced by the β sweep
 #: (1, 2, 4, 8) on the real Kinect frames: β = 1 had the lowest MAE and RMSE at every K with both
 #: the colorization and linear backends (docs/evaluate.md, "β sweep").
 DEFAULT_BETA = 1.0

@@ -1,4 +1,4 @@
-"""Optional reliability terms the paper lists as future work (METHOD §2 end, §7).
+"""Optional reliability terms the paper lists as future work (docs/method.md, The sampler).
 
 Each term is a per-pixel factor f ∈ [0, 1]; the reliability with terms is the product
 

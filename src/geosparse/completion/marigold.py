@@ -1,4 +1,4 @@
-"""The ``marigold-dc`` backend: Marigold-DC depth completion (METHOD §4), the paper's model.
+"""The ``marigold-dc`` backend: Marigold-DC depth completion (docs/method.md, Marigold-DC), the paper's model.
 
 Spec: ``marigold-dc:checkpoint=prs-eth/marigold-depth-v1-0,steps=50,ensemble=10,seed=2024``.
 Needs the extra ``geosparse[marigold]`` (torch, diffusers, transformers, accelerate) and the
@@ -177,7 +177,7 @@ def _torch_dtypes(torch, config: MarigoldDCConfig, device):
 def load_pipeline(config: MarigoldDCConfig, device, dtype):
     """The diffusers Marigold depth pipeline of ``config.checkpoint`` with the empty-text embedding set.
 
-    The scheduler is rebuilt with trailing timestep spacing (METHOD §4; it is also what makes
+    The scheduler is rebuilt with trailing timestep spacing (docs/method.md; it is also what makes
     few-step DDIM work for Marigold).
     """
     from diffusers import AutoencoderTiny, MarigoldDepthPipeline

@@ -1,4 +1,4 @@
-"""Marigold-DC guided denoising (METHOD §4), on the components of a diffusers Marigold pipeline.
+"""Marigold-DC guided denoising (docs/method.md, Marigold-DC), on the components of a diffusers Marigold pipeline.
 
 Marigold predicts affine-invariant depth d ∈ [0, 1] by DDIM denoising of a depth latent
 conditioned on the image latent. Marigold-DC turns it into depth completion at test time: at
@@ -205,7 +205,7 @@ def guided_step(pipe, inputs: GuidanceInputs, state: RunState, t: torch.Tensor,
             alpha_bar = scheduler.alphas_cumprod.to(latent.device)[t]
             noise_norm = predicted_noise(latent, clean, alpha_bar).norm()
             grad_norm = latent.grad.norm()
-            # METHOD §4: the guidance gradient gets the scale of this step's denoising signal,
+            # Marigold-DC (docs/method.md): the guidance gradient gets the scale of this step's denoising signal,
             # which sets how much it counts in Adam's running moments against earlier steps.
             if grad_norm > 0:
                 latent.grad.mul_(noise_norm / grad_norm)

@@ -1,4 +1,4 @@
-"""``marigold-folder``: Marigold-DC's processed evaluation layout (METHOD §5).
+"""``marigold-folder``: Marigold-DC's processed evaluation layout (docs/method.md, Data).
 
 ``path/rgb/NAME.png`` (or .jpg), ``path/gt/NAME.npy`` (float metres, 0 = invalid),
 ``path/intrinsics/NAME.txt`` (3×3 matrix) and, optionally, ``path/sparse/NAME.npy`` (their

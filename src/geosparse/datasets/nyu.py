@@ -1,4 +1,4 @@
-"""``nyu``: the labeled NYU Depth v2 file ``nyu_depth_v2_labeled.mat`` (METHOD §5).
+"""``nyu``: the labeled NYU Depth v2 file ``nyu_depth_v2_labeled.mat`` (docs/method.md, Data).
 
 The file is MATLAB v7.3, i.e. HDF5; h5py sees every array transposed: ``images`` is
 (1449, 3, 640, 480) and ``depths``/``rawDepths``/``labels`` (1449, 640, 480). Frames are read

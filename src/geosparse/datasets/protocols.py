@@ -1,7 +1,7 @@
 """Evaluation protocols applied to frames on load, the Eigen crop, and lazy frame sequences.
 
 - ``full``: the frame as stored.
-- ``marigold-dc-nyu``: Marigold-DC's NYU protocol (METHOD §5): resize to 320×240, centre crop
+- ``marigold-dc-nyu``: Marigold-DC's NYU protocol (docs/method.md, Data): resize to 320×240, centre crop
   to 304×228; intrinsics become fx·sx, fy·sy, cx·sx − 8, cy·sy − 6 (sx = 320/W, sy = 240/H;
   for 640×480 input exactly fx/2, fy/2, cx/2 − 8, cy/2 − 6, the ``nyu-crop`` preset). The RGB
   image is resized with an anti-aliased bilinear filter; depth, labels and masks with the

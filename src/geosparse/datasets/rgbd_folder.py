@@ -12,7 +12,7 @@ Depth scale (units per metre of integer depth) and intrinsics, per frame, come f
 of: a ``camera.json`` in the frame folder, a ``camera.json`` in ``path``, the options ``scale``
 and ``intrinsics`` given to the reader, and — only for folders named ``nyu_raw``, ``tum`` or
 ``sun`` with no camera file, the three sample frames of ``../shared/data/rgbd`` — the built-in
-table :data:`KNOWN_CAMERAS` (METHOD §8). ``camera.json`` looks like
+table :data:`KNOWN_CAMERAS` (docs/method.md, Data). ``camera.json`` looks like
 ``{"depth_scale": 5000, "intrinsics": "tum"}``; ``intrinsics`` is anything
 :meth:`Intrinsics.parse` takes (a preset, ``"fx,fy,cx,cy"``, a file name relative to the JSON)
 or a list ``[fx, fy, cx, cy]``.
@@ -41,7 +41,7 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 DEPTH_SUFFIXES = (".png", ".npy")
 CAMERA_FILE = "camera.json"
 
-#: Cameras of the sample frames in ``../shared/data/rgbd`` by folder name (METHOD §8):
+#: Cameras of the sample frames in ``../shared/data/rgbd`` by folder name (docs/method.md, Data):
 #: (depth units per metre, intrinsics preset).
 KNOWN_CAMERAS: dict[str, tuple[float, str]] = {
     "nyu_raw": (1000.0, "nyu-depth"),

@@ -4,7 +4,7 @@
   :class:`SampleRequest`, :class:`SparseSample`; it knows no sampler.
 - :mod:`.urn`: the weighted urn (draw ∝ weight, take out) the numba kernels draw from.
 - :mod:`.draws`: successive weighted draws without replacement, and uniform draws.
-- :mod:`.paper`: ``uniform`` and ``geometry`` (METHOD §2, steps 5–6).
+- :mod:`.paper`: ``uniform`` and ``geometry`` (docs/method.md, The sampler).
 - :mod:`.spatial`: ``stratified`` and ``poisson-disk``.
 - :mod:`.baselines`: ``bernoulli``, ``stereo`` and ``mixture``.
 - :mod:`.given`: ``given``, the frame's own sparse points (a dataset's hints, LiDAR, ...).

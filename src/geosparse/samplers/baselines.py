@@ -1,4 +1,4 @@
-"""Samplers of the literature and the uniform–geometry mixture (METHOD §6).
+"""Samplers of the literature and the uniform–geometry mixture (docs/method.md, Other samplers).
 
 - ``bernoulli``: every valid pixel is kept independently with probability p = K/N (N valid
   pixels), the convention of Ma & Karaman 2018 (sparse-to-dense). The count is

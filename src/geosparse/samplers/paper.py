@@ -1,4 +1,4 @@
-"""The paper's sampler and its baseline (METHOD §2, steps 5–6).
+"""The paper's sampler and its baseline (docs/method.md, The sampler).
 
 - ``uniform``: K distinct valid pixels, every K-subset equally likely (Marigold-DC's protocol).
 - ``geometry``: K distinct pixels by successive draws without replacement ∝ the reliability

@@ -4,7 +4,7 @@ The reliability cos^β θ lies in [0, 1], so successive draws ∝ it can be made
 proposal is a pixel drawn uniformly from the whole image, one already drawn is rejected, and
 any other pixel i is accepted with probability w_i (a uniform below w_i). Each accepted pixel
 is then i with probability ∝ w_i among those not yet drawn — the successive-draw law of
-METHOD §2 step 5, exactly, whatever the acceptance rate. A draw of K = 500 from a VGA frame
+docs/method.md, The sampler, exactly, whatever the acceptance rate. A draw of K = 500 from a VGA frame
 needs about K / (mean reliability) proposals, a thousand or two, and only they get a normal
 (:mod:`geosparse.normals_at`): a fraction of a millisecond instead of the normal map of the
 whole image.

@@ -6,7 +6,7 @@ longer) in the urn, and the sums of ``live`` over blocks of :data:`BLOCK` consec
 and over groups of :data:`GROUP` blocks. A draw with a uniform u ∈ [0, 1) goes down the three
 levels to the index where the running sum of the live weights first exceeds u · (their
 total): index i comes out with probability live_i / Σ live, which is the successive-draw law
-of METHOD §2 step 5 when the drawn index is taken out and the next draw starts afresh. At VGA a
+of docs/method.md, The sampler when the drawn index is taken out and the next draw starts afresh. At VGA a
 draw reads ≈ 75 group sums, ≤ 64 block sums and ≤ 64 weights, instead of one random key per
 weight.
 

@@ -3,7 +3,7 @@
 :meth:`StructuredLightSensor.simulate` turns the exact geometry of a
 :class:`~geosparse.scenes.Scene` into the raw depth such a sensor would return: float32
 metres, 0 = no return. The effects, in the order they are applied, and where their
-parameters come from (METHOD §7 unless noted):
+parameters come from (docs/method.md, How real sensors fail unless noted):
 
 1. **Transparent materials** — glass returns what is behind it with probability
    ``glass_behind_prob`` and nothing otherwise (the pattern passes through, or is lost).
@@ -22,7 +22,7 @@ parameters come from (METHOD §7 unless noted):
 5. **Working range** — no return outside [``min_range_m``, ``max_range_m``], and a return
    probability that falls off smoothly beyond ``far_dropout_mid_m`` (weak pattern).
 6. **Grazing incidence** — return probability 1 − logistic((θ − θ₅₀)/w), θ₅₀ =
-   ``grazing_mid_deg`` (≈ 70–80° in METHOD §7), w = ``grazing_width_deg``.
+   ``grazing_mid_deg`` (≈ 70–80° in docs/method.md, How real sensors fail), w = ``grazing_width_deg``.
 7. **Dark and specular materials** — return probability ``dark_return_prob`` and
    ``metal_return_prob`` (weak or mirrored-away pattern).
    Effects 5–7 multiply into one return probability per pixel; the random decision uses a

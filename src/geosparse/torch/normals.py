@@ -1,4 +1,4 @@
-"""Batched PCA normals and curvature in torch, on CPU or CUDA (METHOD §2, steps 1–3).
+"""Batched PCA normals and curvature in torch, on CPU or CUDA (docs/method.md, The sampler).
 
 Exactly the window-mode definitions of :func:`geosparse.estimate_normals`: the neighbours of
 a pixel are the valid pixels of the k×k window centred on it (clipped at the image border),

@@ -1,4 +1,4 @@
-"""Batched reliability score ``cos^β θ`` in torch (METHOD §2, step 4)."""
+"""Batched reliability score ``cos^β θ`` in torch (docs/method.md, The sampler)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Batched sparse-depth draws in torch (METHOD §2, steps 5–6, and the coverage-aware samplers).
+"""Batched sparse-depth draws in torch (docs/method.md, The sampler, and the coverage-aware samplers).
 
 Every sample of a batch gets exactly K distinct pixels. ``geometry`` and ``uniform`` draw
 without replacement with probability ∝ their weights (successive draws) by the
