@@ -103,7 +103,7 @@ def _rasterise(simplices, neighbours, cols, rows, values, known, out):
                 out[y, x] = (wa * za + wb * zb + wc * zc) / twice_area
 
 
-def linear_fill(sparse: np.ndarray) -> np.ndarray:
+def linear_fill(sparse: np.ndarray, nearest: np.ndarray | None = None) -> np.ndarray:
     """(H, W) float32 barycentric interpolation over the Delaunay triangulation of the positive
     pixels; the nearest positive pixel outside their convex hull, or everywhere when fewer than
     three or all collinear. Positive pixels keep their values.
@@ -117,10 +117,11 @@ def linear_fill(sparse: np.ndarray) -> np.ndarray:
     the pixel grid, either diagonal is Delaunay and the choice is Qhull's. For sparse input
     the subset is all of them, in the same order: the same triangulation as scipy's
     ``LinearNDInterpolator`` on the points.
+    ``nearest``, if given, is this map's :func:`nearest_fill` (saves recomputing it).
     """
     sparse = np.ascontiguousarray(sparse, dtype=np.float32)
     known = sparse > 0
-    dense = nearest_fill(sparse)
+    dense = nearest_fill(sparse) if nearest is None else np.array(nearest, dtype=np.float32)
     if known.all():
         return dense
     rows, cols = np.nonzero(boundary_pixels(known))

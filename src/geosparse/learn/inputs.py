@@ -37,7 +37,7 @@ def prefill_and_distance(sparse: np.ndarray, prefill: str) -> tuple[np.ndarray, 
     nearest, distance = nearest_prefill(sparse)
     if prefill == "nearest":
         return nearest, distance
-    return linear_fill(sparse).astype(np.float32), distance
+    return linear_fill(sparse, nearest), distance
 
 
 def padded_size(height: int, width: int, multiple: int) -> tuple[int, int]:
