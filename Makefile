@@ -18,10 +18,12 @@ $(STAMP): pyproject.toml Makefile
 	touch $@
 
 test: venv
+	$(BIN)/ruff format --check --no-cache src tests benchmarks examples scripts
 	$(BIN)/ruff check --no-cache src tests benchmarks examples scripts
 	$(BIN)/python -m pytest -q
 
 lint: venv
+	$(BIN)/ruff format --check --no-cache src tests benchmarks examples scripts
 	$(BIN)/ruff check --no-cache src tests benchmarks examples scripts
 
 demo: venv

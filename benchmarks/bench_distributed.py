@@ -75,10 +75,14 @@ def main() -> None:
     width, height = (int(v) for v in args.size.lower().split("x"))
     config = _config(args.frames, width, height, args.k)
     units = args.frames * 2
-    print(f"colorization evaluation: {args.frames} synthetic frames {width}x{height}, K={args.k}, "
-          f"uniform + geometry, 1 seed = {units} units; {os.cpu_count()} CPUs; Ray {args.workers} workers")
-    print(f"{'repeat':>6} {'local s':>8} {'ray s':>7} {'start-up s':>10} {'speed-up':>8} "
-          f"{'w/o start-up':>12} {'s/completion local, ray':>24}  load 1/5/15 min before -> after")
+    print(
+        f"colorization evaluation: {args.frames} synthetic frames {width}x{height}, K={args.k}, "
+        f"uniform + geometry, 1 seed = {units} units; {os.cpu_count()} CPUs; Ray {args.workers} workers"
+    )
+    print(
+        f"{'repeat':>6} {'local s':>8} {'ray s':>7} {'start-up s':>10} {'speed-up':>8} "
+        f"{'w/o start-up':>12} {'s/completion local, ray':>24}  load 1/5/15 min before -> after"
+    )
     local_s, ray_s, startup_s, per_unit = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for repeat in range(args.repeats):
@@ -94,15 +98,23 @@ def main() -> None:
             same = [(Path(tmp) / f"{name}{repeat}" / "summary.csv").read_text() for name in ("local", "ray")]
             if same[0] != same[1]:
                 raise SystemExit("the executors wrote different summary.csv files")
-            per_unit.append([_seconds_per_completion(Path(tmp) / f"{name}{repeat}") for name in ("local", "ray")])
-            print(f"{repeat:>6} {local_s[-1]:>8.1f} {ray_s[-1]:>7.1f} {startup_s[-1]:>10.1f} "
-                  f"{local_s[-1] / ray_s[-1]:>7.2f}x {local_s[-1] / (ray_s[-1] - startup_s[-1]):>11.2f}x "
-                  f"{per_unit[-1][0]:>15.2f}, {per_unit[-1][1]:.2f}  {before} -> {_load()}")
+            per_unit.append(
+                [_seconds_per_completion(Path(tmp) / f"{name}{repeat}") for name in ("local", "ray")]
+            )
+            print(
+                f"{repeat:>6} {local_s[-1]:>8.1f} {ray_s[-1]:>7.1f} {startup_s[-1]:>10.1f} "
+                f"{local_s[-1] / ray_s[-1]:>7.2f}x {local_s[-1] / (ray_s[-1] - startup_s[-1]):>11.2f}x "
+                f"{per_unit[-1][0]:>15.2f}, {per_unit[-1][1]:.2f}  {before} -> {_load()}"
+            )
     local, remote, startup = (statistics.median(v) for v in (local_s, ray_s, startup_s))
-    print(f"median: local {local:.1f} s ({local / units:.2f} s/unit), ray {remote:.1f} s of which "
-          f"start-up {startup:.1f} s; speed-up {local / remote:.2f}x, without the start-up "
-          f"{local / (remote - startup):.2f}x; a completion took {statistics.median(u[0] for u in per_unit):.2f} s "
-          f"alone and {statistics.median(u[1] for u in per_unit):.2f} s beside the other worker; summary.csv identical")
+    print(
+        f"median: local {local:.1f} s ({local / units:.2f} s/unit), ray {remote:.1f} s of which "
+        f"start-up {startup:.1f} s; speed-up {local / remote:.2f}x, without the start-up "
+        f"{local / (remote - startup):.2f}x; a completion took "
+        f"{statistics.median(u[0] for u in per_unit):.2f} s "
+        f"alone and {statistics.median(u[1] for u in per_unit):.2f} s beside the other worker; summary.csv "
+        "identical"
+    )
 
 
 if __name__ == "__main__":

@@ -72,7 +72,9 @@ def bench_inference(repeats: int, checkpoint: str | None, device: torch.device, 
     results = {}
     for n in sorted({1, threads}):
         torch.set_num_threads(n)
-        results[f"learned, {n} thread{'s' if n > 1 else ''}"] = median_ms(lambda: learned.complete(rgb, sparse), repeats)
+        results[f"learned, {n} thread{'s' if n > 1 else ''}"] = median_ms(
+            lambda: learned.complete(rgb, sparse), repeats
+        )
     torch.set_num_threads(threads)
     reference = median_ms(lambda: colorization.complete(rgb, sparse), max(3, repeats // 5))
     for name, ms in results.items():
@@ -94,8 +96,10 @@ def training_step(batch: dict, precision: str, device: torch.device):
     torch.manual_seed(0)
     model = DepthCompletionNet().to(device, memory_format=torch.channels_last).train()
     optimizer = torch.optim.AdamW(model.parameters(), lr=1e-3)
-    inputs = {n: batch[n].to(device).contiguous(memory_format=torch.channels_last)
-              for n in ("rgb", "sparse", "prefill", "distance")}
+    inputs = {
+        n: batch[n].to(device).contiguous(memory_format=torch.channels_last)
+        for n in ("rgb", "sparse", "prefill", "distance")
+    }
     gt = batch["gt"].to(device)
 
     def step():
@@ -113,14 +117,22 @@ def training_step(batch: dict, precision: str, device: torch.device):
 
 def bench_training(steps: int, batch_size: int, threads: int, device: torch.device) -> None:
     torch.set_num_threads(threads)
-    where = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU, {torch.get_num_threads()} torch threads"
+    where = (
+        torch.cuda.get_device_name(device)
+        if device.type == "cuda"
+        else f"CPU, {torch.get_num_threads()} torch threads"
+    )
     print(f"training throughput, batch {batch_size}, {where}, median of {steps} steps")
     for width, height in ((160, 120), (320, 240)):
         batch = training_batch(width, height, batch_size)
-        rates = {precision: batch_size / (median_ms(training_step(batch, precision, device), steps) / 1000.0)
-                 for precision in ("fp32", "bf16")}
-        print(f"{width}x{height}: fp32 {rates['fp32']:6.1f} samples/s, bf16 {rates['bf16']:6.1f} samples/s "
-              f"({rates['bf16'] / rates['fp32']:.2f} x fp32)")
+        rates = {
+            precision: batch_size / (median_ms(training_step(batch, precision, device), steps) / 1000.0)
+            for precision in ("fp32", "bf16")
+        }
+        print(
+            f"{width}x{height}: fp32 {rates['fp32']:6.1f} samples/s, bf16 {rates['bf16']:6.1f} samples/s "
+            f"({rates['bf16'] / rates['fp32']:.2f} x fp32)"
+        )
 
 
 def main() -> None:
@@ -129,10 +141,16 @@ def main() -> None:
     parser.add_argument("--checkpoint", help="a checkpoint instead of the shipped model")
     parser.add_argument("--train-steps", type=int, default=6)
     parser.add_argument("--batch", type=int, default=8)
-    parser.add_argument("--train-threads", type=int, default=1,
-                        help="torch threads of the training benchmark (default 1, as the shipped model's run)")
+    parser.add_argument(
+        "--train-threads",
+        type=int,
+        default=1,
+        help="torch threads of the training benchmark (default 1, as the shipped model's run)",
+    )
     parser.add_argument("--no-train", action="store_true", help="skip the training throughput")
-    parser.add_argument("--device", default="cpu", help="cpu (default) or cuda, for the learned backend and training")
+    parser.add_argument(
+        "--device", default="cpu", help="cpu (default) or cuda, for the learned backend and training"
+    )
     args = parser.parse_args()
     device = torch.device(args.device)
     for protocol in ("marigold-dc-nyu", "full"):

@@ -31,8 +31,15 @@ def _frame(width: int, height: int, k: int, seed: int = 0):
 
 def _seconds_per_step(args, device: str, dtype: str, guidance: bool, rgb, sparse) -> float:
     checkpoint = {"checkpoint": args.checkpoint} if args.checkpoint else {}
-    config = MarigoldDCConfig(steps=args.steps, processing_resolution=args.resolution, device=device,
-                              dtype=dtype, guidance=guidance, seed=0, **checkpoint)
+    config = MarigoldDCConfig(
+        steps=args.steps,
+        processing_resolution=args.resolution,
+        device=device,
+        dtype=dtype,
+        guidance=guidance,
+        seed=0,
+        **checkpoint,
+    )
     backend = MarigoldDCBackend(config, pipeline=None if args.checkpoint else toy_pipeline())
     backend.complete(rgb, sparse)  # warm-up: kernels, allocator, lazy initialisation
     if device.startswith("cuda"):
@@ -64,16 +71,20 @@ def main() -> None:
     if torch.cuda.is_available():
         runs += [("cuda", "fp32"), ("cuda", "bf16")]
     model = args.checkpoint or "toy pipeline"
-    print(f"{model}, input {width}x{height}, processing resolution {args.resolution}, {args.steps} steps, "
-          f"K={args.k}, best of {args.repeats}")
+    print(
+        f"{model}, input {width}x{height}, processing resolution {args.resolution}, {args.steps} steps, "
+        f"K={args.k}, best of {args.repeats}"
+    )
     for device, dtype in runs:
         if device == "cpu" and args.checkpoint and torch.cuda.is_available():
             continue  # the real model on a CPU takes minutes per step; not a useful number here
         plain = _seconds_per_step(args, device, dtype, False, rgb, sparse)
         guided = _seconds_per_step(args, device, dtype, True, rgb, sparse)
         name = torch.cuda.get_device_name() if device == "cuda" else "cpu"
-        print(f"{name:>24s} {dtype}: plain {plain * 1e3:8.2f} ms/step, guided {guided * 1e3:8.2f} ms/step, "
-              f"guided/plain {guided / plain:5.2f}")
+        print(
+            f"{name:>24s} {dtype}: plain {plain * 1e3:8.2f} ms/step, guided {guided * 1e3:8.2f} ms/step, "
+            f"guided/plain {guided / plain:5.2f}"
+        )
 
 
 if __name__ == "__main__":

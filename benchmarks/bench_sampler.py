@@ -96,7 +96,9 @@ def measure_frame(name: str, depth, intr, repeats: int) -> dict:
     row["reliability"] = timings_ms(lambda: angle_score(normals), repeats)
     row["weights"] = timings_ms(lambda: gs.reliability(depth, intr), repeats)
     row["draw"] = timings_ms(lambda: weighted_without_replacement(score, K, rng), repeats)
-    row["pipeline_map"] = timings_ms(lambda: weighted_without_replacement(gs.reliability(depth, intr), K, rng), repeats)
+    row["pipeline_map"] = timings_ms(
+        lambda: weighted_without_replacement(gs.reliability(depth, intr), K, rng), repeats
+    )
     row["pipeline"] = timings_ms(lambda: gs.sample(depth, K, intrinsics=intr, rng=rng), repeats)
     row["normals_radius"] = timings_ms(lambda: gs.estimate_normals(depth, intr, radius=0.02), few)
     points = gs.backproject(depth, intr)[depth > 0].astype(np.float64)
@@ -115,7 +117,10 @@ def child(threads: int, repeats: int) -> list[dict]:
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads))
     out = subprocess.run(
         [sys.executable, __file__, "--child", "--repeats", str(repeats)],
-        env=env, check=True, capture_output=True, text=True,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -128,9 +133,14 @@ def report(threads: int, rows: list[dict]) -> None:
         for stage, what in STAGES:
             median, minimum = r[stage]
             print(f"  {stage:<16}{median:10.2f}{minimum:9.2f}   {peer[0] / median:10.1f}x  {what}")
-        for stage, label in (("pipeline", "full pipeline"), ("pipeline_map", "pipeline with the whole normal map")):
-            print(f"  Open3D KNN 30 / {label}: {peer[0] / r[stage][0]:.0f}x (medians), "
-                  f"{peer[1] / r[stage][1]:.0f}x (minima)")
+        for stage, label in (
+            ("pipeline", "full pipeline"),
+            ("pipeline_map", "pipeline with the whole normal map"),
+        ):
+            print(
+                f"  Open3D KNN 30 / {label}: {peer[0] / r[stage][0]:.0f}x (medians), "
+                f"{peer[1] / r[stage][1]:.0f}x (minima)"
+            )
 
 
 # ----------------------------------------------------------------------------- whole command
@@ -156,9 +166,25 @@ def command_timings(repeats: int) -> None:
             scene = generate_scene(0)
             np.save(Path(tmp) / "depth.npy", scene.depth)
             i = scene.intrinsics
-            depth_args = ["--depth", str(Path(tmp) / "depth.npy"), "--intrinsics", f"{i.fx},{i.fy},{i.cx},{i.cy}"]
-        sample = [sys.executable, "-m", "geosparse", "sample", *depth_args, "-k", str(K), "--seed", "0",
-                  "--out", str(Path(tmp) / "sparse.npy")]
+            depth_args = [
+                "--depth",
+                str(Path(tmp) / "depth.npy"),
+                "--intrinsics",
+                f"{i.fx},{i.fy},{i.cx},{i.cy}",
+            ]
+        sample = [
+            sys.executable,
+            "-m",
+            "geosparse",
+            "sample",
+            *depth_args,
+            "-k",
+            str(K),
+            "--seed",
+            "0",
+            "--out",
+            str(Path(tmp) / "sparse.npy"),
+        ]
         commands = [
             ("python -c pass", [sys.executable, "-c", "pass"]),
             ("import numpy", [sys.executable, "-c", "import numpy"]),
@@ -173,21 +199,28 @@ def command_timings(repeats: int) -> None:
         for label, argv in commands:
             run_timed(argv, env)
             walls, cpus = zip(*(run_timed(argv, env) for _ in range(repeats)))
-            print(f"  {label:<38}{statistics.median(walls):12.3f}{min(walls):10.3f}{statistics.median(cpus):12.3f}")
+            print(
+                "  "
+                f"{label:<38}{statistics.median(walls):12.3f}{min(walls):10.3f}{statistics.median(cpus):12.3f}"
+            )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--threads", default=f"1,{os.cpu_count()}")
-    parser.add_argument("--command-repeats", type=int, default=10, help="runs of each whole command (0: skip)")
+    parser.add_argument(
+        "--command-repeats", type=int, default=10, help="runs of each whole command (0: skip)"
+    )
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         print(json.dumps(measure(args.repeats)))
         return
-    print("Times are wall-clock and noisy on a shared machine: compare the minima, and ratios "
-          "taken within one run.")
+    print(
+        "Times are wall-clock and noisy on a shared machine: compare the minima, and ratios "
+        "taken within one run."
+    )
     for threads in sorted({int(t) for t in args.threads.split(",")}):
         report(threads, child(threads, args.repeats))
     if args.command_repeats:

@@ -92,42 +92,66 @@ def bench_frame(depth, rgb, intr, ks, repeats: int) -> None:
     normals = estimate_normals(depth, intr)
     t_normals = times(lambda: estimate_normals(depth, intr), repeats)
     valid = depth > 0
-    print(f"{depth.shape[1]}x{depth.shape[0]}, {int(valid.sum())} valid pixels; "
-          f"normal estimation median {t_normals[0] * 1e3:.1f} ms, min {t_normals[1] * 1e3:.1f} ms")
+    print(
+        f"{depth.shape[1]}x{depth.shape[0]}, {int(valid.sum())} valid pixels; "
+        f"normal estimation median {t_normals[0] * 1e3:.1f} ms, min {t_normals[1] * 1e3:.1f} ms"
+    )
     score = reliability(normals)
     rng = np.random.default_rng(0)
     for k in ks:
         new = times(lambda k=k: weighted_without_replacement(score, k, rng), repeats)
         old = times(lambda k=k: legacy_samplers.weighted_without_replacement(score, k, rng), repeats)
-        print(f"  K={k}: weighted draw from {int((score > 0).sum())} weights (normals given): "
-              f"urn {ms(new)} ms, key per pixel {ms(old)} ms (median, min); old / new {old[0] / new[0]:.1f}x")
+        print(
+            f"  K={k}: weighted draw from {int((score > 0).sum())} weights (normals given): "
+            f"urn {ms(new)} ms, key per pixel {ms(old)} ms (median, min); old / new {old[0] / new[0]:.1f}x"
+        )
     for k in ks:
         print(f"  K={k}")
-        print(f"    {'sampler':44s} {'given: med':>10s} {'min':>7s} {'end to end':>11s} {'min':>7s} "
-              f"{'/uniform':>8s} {'/geometry':>9s} {'old/new':>8s} {'coverage':>8s} {'min pair':>8s}")
+        print(
+            f"    {'sampler':44s} {'given: med':>10s} {'min':>7s} {'end to end':>11s} {'min':>7s} "
+            f"{'/uniform':>8s} {'/geometry':>9s} {'old/new':>8s} {'coverage':>8s} {'min pair':>8s}"
+        )
         rows = {}
         for spec in SAMPLERS + [OLD[s] for s in SAMPLERS if s in OLD]:
 
             def draw(spec=spec, k=k, seed=0, given=True):
-                return sample(depth, k, sampler=spec, intrinsics=intr, rgb=rgb,
-                              normals=normals if given else None, seed=seed)
+                return sample(
+                    depth,
+                    k,
+                    sampler=spec,
+                    intrinsics=intr,
+                    rgb=rgb,
+                    normals=normals if given else None,
+                    seed=seed,
+                )
 
             results = [draw(seed=s) for s in range(5)]
             coverage = np.mean([coverage_distance(valid, r.rows, r.cols) for r in results])
             spread = np.mean([min_pair_distance(r.rows, r.cols) for r in results])
-            rows[spec] = (times(draw, repeats), times(lambda d=draw: d(given=False), repeats), coverage, spread)
+            rows[spec] = (
+                times(draw, repeats),
+                times(lambda d=draw: d(given=False), repeats),
+                coverage,
+                spread,
+            )
         for spec in SAMPLERS:
             given, whole, coverage, spread = rows[spec]
             old = f"{rows[OLD[spec]][0][0] / given[0]:7.1f}x" if spec in OLD else f"{'':8s}"
-            print(f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
-                  f"{given[0] / rows['geometry'][0][0]:9.2f} {old} {coverage:8.2f} {spread:8.2f}")
+            print(
+                f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
+                f"{given[0] / rows['geometry'][0][0]:9.2f} {old} {coverage:8.2f} {spread:8.2f}"
+            )
         for spec in OLD.values():
             given, whole, coverage, spread = rows[spec]
-            print(f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
-                  f"{given[0] / rows['geometry'][0][0]:9.2f} {'':8s} {coverage:8.2f} {spread:8.2f}")
+            print(
+                f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
+                f"{given[0] / rows['geometry'][0][0]:9.2f} {'':8s} {coverage:8.2f} {spread:8.2f}"
+            )
         paper, recommended = rows[PAPER][1], rows[RECOMMENDED][1]
-        print(f"    end to end, recommended / paper's geometry: median {recommended[0] / paper[0]:.2f}, "
-              f"min {recommended[1] / paper[1]:.2f}")
+        print(
+            f"    end to end, recommended / paper's geometry: median {recommended[0] / paper[0]:.2f}, "
+            f"min {recommended[1] / paper[1]:.2f}"
+        )
 
 
 def main() -> None:
@@ -141,11 +165,18 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="numba threads (the normals use them)")
     args = parser.parse_args()
     numba.set_num_threads(args.threads)
-    for spec in ("poisson-disk", "poisson-disk-old", "stratified", "geometry"):  # numba compiles here, untimed
+    for spec in (
+        "poisson-disk",
+        "poisson-disk-old",
+        "stratified",
+        "geometry",
+    ):  # numba compiles here, untimed
         sample(np.ones((8, 8), dtype=np.float32), 4, sampler=spec, intrinsics=Intrinsics(8, 8, 4, 4), seed=0)
     load = os.getloadavg()
-    print(f"numba threads {numba.get_num_threads()}; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} "
-          f"on {os.cpu_count()} CPUs; times in ms, median and minimum of {args.repeats} runs")
+    print(
+        f"numba threads {numba.get_num_threads()}; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} "
+        f"on {os.cpu_count()} CPUs; times in ms, median and minimum of {args.repeats} runs"
+    )
     for folder, (colour, scale, preset) in FRAMES.items():
         root = args.data / "rgbd" / folder
         if not root.is_dir():

@@ -100,7 +100,9 @@ def main() -> None:
     parser.add_argument("--k", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--rgbd", type=Path, default=RGBD, help="folder of the real frames")
-    parser.add_argument("--analytic", action="store_true", help="use the analytic scenes even with real frames")
+    parser.add_argument(
+        "--analytic", action="store_true", help="use the analytic scenes even with real frames"
+    )
     args = parser.parse_args()
 
     frames = [] if args.analytic else real_frames(args.rgbd)
@@ -114,8 +116,10 @@ def main() -> None:
     import numba
 
     print(f"{args.batch} x 640x480 frames from {source}; K = {args.k}; best of {args.repeats}")
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads; numba {numba.__version__}, "
-          f"{numba.get_num_threads()} threads")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads; numba {numba.__version__}, "
+        f"{numba.get_num_threads()} threads"
+    )
 
     rng = np.random.default_rng(0)
 
@@ -148,11 +152,15 @@ def main() -> None:
     for name, value in seconds.items():
         print(f"{name:<40}{value:9.3f}{args.batch / value:10.1f}{baseline / value:9.2f}x")
     print("\neigen-decomposition of the windows (closed form vs torch.linalg.eigh, float64)")
-    print(f"  CPU, 1 frame:  closed form {cpu_eigen[0]:.3f} s, eigh {cpu_eigen[1]:.3f} s, "
-          f"eigh / closed form = {cpu_eigen[1] / cpu_eigen[0]:.1f}x")
+    print(
+        f"  CPU, 1 frame:  closed form {cpu_eigen[0]:.3f} s, eigh {cpu_eigen[1]:.3f} s, "
+        f"eigh / closed form = {cpu_eigen[1] / cpu_eigen[0]:.1f}x"
+    )
     if cuda_eigen is not None:
-        print(f"  CUDA, batch:   closed form {cuda_eigen[0]:.4f} s, eigh {cuda_eigen[1]:.4f} s, "
-              f"eigh / closed form = {cuda_eigen[1] / cuda_eigen[0]:.1f}x")
+        print(
+            f"  CUDA, batch:   closed form {cuda_eigen[0]:.4f} s, eigh {cuda_eigen[1]:.4f} s, "
+            f"eigh / closed form = {cuda_eigen[1] / cuda_eigen[0]:.1f}x"
+        )
 
 
 if __name__ == "__main__":

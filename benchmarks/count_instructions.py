@@ -24,9 +24,13 @@ from pathlib import Path
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 TUM = SHARED / "data" / "rgbd" / "tum" / "depth.png"
-HASWELL = ("+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+f16c,+fma,+fsgsbase,+lzcnt,+mmx,+movbe,+pclmul,"
-           "+popcnt,+rdrnd,+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,+xsave,+xsaveopt")
-MARKER_C = "#include <valgrind/callgrind.h>\nvoid mark(const char *label) { CALLGRIND_DUMP_STATS_AT(label); }\n"
+HASWELL = (
+    "+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+f16c,+fma,+fsgsbase,+lzcnt,+mmx,+movbe,+pclmul,"
+    "+popcnt,+rdrnd,+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,+xsave,+xsaveopt"
+)
+MARKER_C = (
+    "#include <valgrind/callgrind.h>\nvoid mark(const char *label) { CALLGRIND_DUMP_STATS_AT(label); }\n"
+)
 STAGES = ["validation", "normals", "reliability", "weights", "draw", "pipeline", "normals_radius"]
 
 
@@ -78,10 +82,14 @@ def build_marker(folder: Path) -> Path:
     source = folder / "mark.c"
     source.write_text(MARKER_C)
     library = folder / "libmark.so"
-    built = subprocess.run([compiler, "-O1", "-shared", "-fPIC", "-o", str(library), str(source)],
-                           capture_output=True, text=True)
+    built = subprocess.run(
+        [compiler, "-O1", "-shared", "-fPIC", "-o", str(library), str(source)], capture_output=True, text=True
+    )
     if built.returncode:
-        sys.exit(f"error: could not build the callgrind marker (are valgrind's headers installed?):\n{built.stderr}")
+        sys.exit(
+            "error: could not build the callgrind marker (are valgrind's headers "
+            f"installed?):\n{built.stderr}"
+        )
     return library
 
 
@@ -89,7 +97,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=3, help="calls of each stage that are counted")
     parser.add_argument("--stages", default=",".join(STAGES), help=f"comma-separated, of {', '.join(STAGES)}")
-    parser.add_argument("--cpu", default="haswell", help="LLVM CPU numba compiles for (valgrind runs no AVX-512)")
+    parser.add_argument(
+        "--cpu", default="haswell", help="LLVM CPU numba compiles for (valgrind runs no AVX-512)"
+    )
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--marker", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -103,20 +113,51 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         marker = build_marker(folder)
-        env = dict(os.environ, NUMBA_CPU_NAME=args.cpu, NUMBA_CPU_FEATURES=HASWELL if args.cpu == "haswell" else "",
-                   NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONHASHSEED="0",
-                   NUMBA_CACHE_DIR=str(Path(tempfile.gettempdir()) / f"geosparse-numba-{args.cpu}"))
-        command = [sys.executable, __file__, "--child", "--stages", ",".join(stages), "--calls", str(args.calls)]
+        env = dict(
+            os.environ,
+            NUMBA_CPU_NAME=args.cpu,
+            NUMBA_CPU_FEATURES=HASWELL if args.cpu == "haswell" else "",
+            NUMBA_NUM_THREADS="1",
+            OMP_NUM_THREADS="1",
+            PYTHONHASHSEED="0",
+            NUMBA_CACHE_DIR=str(Path(tempfile.gettempdir()) / f"geosparse-numba-{args.cpu}"),
+        )
+        command = [
+            sys.executable,
+            __file__,
+            "--child",
+            "--stages",
+            ",".join(stages),
+            "--calls",
+            str(args.calls),
+        ]
         # fill numba's cache for that CPU outside valgrind, where compiling is 50x faster
         subprocess.run(command, env=env, check=True)
         out = folder / "callgrind.out"
-        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", *command,
-                        "--marker", str(marker)], env=env, check=True, capture_output=True)
+        subprocess.run(
+            [
+                "valgrind",
+                "--tool=callgrind",
+                f"--callgrind-out-file={out}",
+                *command,
+                "--marker",
+                str(marker),
+            ],
+            env=env,
+            check=True,
+            capture_output=True,
+        )
         counts = {}
         for dump in folder.glob("callgrind.out.*"):
             text = dump.read_text(errors="replace")
-            label = next((line.split("Client Request: ", 1)[1] for line in text.splitlines()
-                          if line.startswith("desc: Trigger: Client Request: ")), None)
+            label = next(
+                (
+                    line.split("Client Request: ", 1)[1]
+                    for line in text.splitlines()
+                    if line.startswith("desc: Trigger: Client Request: ")
+                ),
+                None,
+            )
             total = next(int(line.split()[1]) for line in text.splitlines() if line.startswith("totals:"))
             if label in stages:
                 counts[label] = total / args.calls

@@ -48,8 +48,11 @@ GOAL_FPS = 1000.0
 
 
 def frames(count: int) -> tuple[np.ndarray, list[gs.Intrinsics], str]:
-    found = [(load_depth(RGBD / n / "depth.png", s), gs.Intrinsics.preset(p))
-             for n, (s, p) in REAL.items() if (RGBD / n / "depth.png").is_file()]
+    found = [
+        (load_depth(RGBD / n / "depth.png", s), gs.Intrinsics.preset(p))
+        for n, (s, p) in REAL.items()
+        if (RGBD / n / "depth.png").is_file()
+    ]
     source = "real frames " + ", ".join(n for n in REAL if (RGBD / n / "depth.png").is_file())
     if not found:
         rng = np.random.default_rng(0)
@@ -87,8 +90,10 @@ def check_poisson(drawn, k: int) -> str:
     closest = distance.flatten(1).min(dim=1).values
     distinct = all(int(torch.unique(row).numel()) == k for row in drawn.indices)
     spaced = bool((closest >= drawn.radius - 1e-9).all())
-    return (f"distinct {distinct}, pairs >= radius {spaced} (radius {float(drawn.radius.min()):.2f}–"
-            f"{float(drawn.radius.max()):.2f} px, closest pair {float(closest.min()):.2f} px)")
+    return (
+        f"distinct {distinct}, pairs >= radius {spaced} (radius {float(drawn.radius.min()):.2f}–"
+        f"{float(drawn.radius.max()):.2f} px, closest pair {float(closest.min()):.2f} px)"
+    )
 
 
 def main() -> int:
@@ -107,22 +112,40 @@ def main() -> int:
     cuda = depth.device.type == "cuda"
     sync = torch.cuda.synchronize if cuda else (lambda: None)
     device = torch.cuda.get_device_name() if cuda else f"CPU ({torch.get_num_threads()} threads)"
-    print(f"{device}; torch {torch.__version__}; {args.batch} x 640x480 from {source}; K = {args.k}; "
-          f"median and min of {args.repeats} runs")
+    print(
+        f"{device}; torch {torch.__version__}; {args.batch} x 640x480 from {source}; K = {args.k}; "
+        f"median and min of {args.repeats} runs"
+    )
     rows = {}
     rows["normals + reliability"] = timed(lambda: gt.reliability(depth, intrinsics), args.repeats, sync)
     weights = gt.reliability(depth, intrinsics)
     valid = (depth > 0).float()
     for name, w in (("reliability", weights), ("valid", valid)):
         rows[f"stratified draws from {name}"] = timed(
-            lambda w=w: spatial.stratified_draws(w, args.k, torch.Generator(device=args.device).manual_seed(0)), args.repeats, sync)
+            lambda w=w: spatial.stratified_draws(
+                w, args.k, torch.Generator(device=args.device).manual_seed(0)
+            ),
+            args.repeats,
+            sync,
+        )
         rows[f"poisson-disk draws from {name}"] = timed(
-            lambda w=w: spatial.poisson_disk_draws(w, args.k, torch.Generator(device=args.device).manual_seed(0)), args.repeats, sync)
+            lambda w=w: spatial.poisson_disk_draws(
+                w, args.k, torch.Generator(device=args.device).manual_seed(0)
+            ),
+            args.repeats,
+            sync,
+        )
     for spec in SAMPLERS:
         rows[f"sample {spec}"] = timed(
-            lambda spec=spec: gt.sample(depth, args.k, sampler=spec, intrinsics=intrinsics,
-                                        generator=torch.Generator(device=args.device).manual_seed(0)),
-            args.repeats, sync,
+            lambda spec=spec: gt.sample(
+                depth,
+                args.k,
+                sampler=spec,
+                intrinsics=intrinsics,
+                generator=torch.Generator(device=args.device).manual_seed(0),
+            ),
+            args.repeats,
+            sync,
         )
     print(f"\n{'stage':<44}{'median s':>10}{'min s':>9}{'frames/s':>10}{'/ goal':>8}")
     for name, (median, least) in rows.items():
@@ -130,13 +153,38 @@ def main() -> int:
         print(f"{name:<44}{median:10.4f}{least:9.4f}{fps:10.0f}{fps / GOAL_FPS:8.2f}")
     verdicts = {}
     for spec in ("poisson-disk", "poisson-disk:weight=geometry"):
-        a = gt.sample(depth, args.k, sampler=spec, intrinsics=intrinsics, generator=torch.Generator(device=args.device).manual_seed(3))
-        b = gt.sample(depth, args.k, sampler=spec, intrinsics=intrinsics, generator=torch.Generator(device=args.device).manual_seed(3))
-        verdicts[spec] = check_poisson(a, args.k) + f", same seed same draws {torch.equal(a.indices, b.indices)}"
+        a = gt.sample(
+            depth,
+            args.k,
+            sampler=spec,
+            intrinsics=intrinsics,
+            generator=torch.Generator(device=args.device).manual_seed(3),
+        )
+        b = gt.sample(
+            depth,
+            args.k,
+            sampler=spec,
+            intrinsics=intrinsics,
+            generator=torch.Generator(device=args.device).manual_seed(3),
+        )
+        verdicts[spec] = (
+            check_poisson(a, args.k) + f", same seed same draws {torch.equal(a.indices, b.indices)}"
+        )
         print(f"{spec}: {verdicts[spec]}")
     if args.json:
-        args.json.write_text(json.dumps({"device": device, "batch": args.batch, "k": args.k, "source": source,
-                                         "seconds": rows, "checks": verdicts}, indent=2))
+        args.json.write_text(
+            json.dumps(
+                {
+                    "device": device,
+                    "batch": args.batch,
+                    "k": args.k,
+                    "source": source,
+                    "seconds": rows,
+                    "checks": verdicts,
+                },
+                indent=2,
+            )
+        )
     return 0
 
 

@@ -98,8 +98,14 @@ def stratified_indices(shape, candidates, k, rng, weights=None, pick="random") -
 
 
 @register_sampler("stratified-old")
-def _stratified(request, rng, *, weight: Weight = "uniform", pick: Literal["random", "max"] = "random",
-                **geometry_options: Unpack[ReliabilityOptions]):
+def _stratified(
+    request,
+    rng,
+    *,
+    weight: Weight = "uniform",
+    pick: Literal["random", "max"] = "random",
+    **geometry_options: Unpack[ReliabilityOptions],
+):
     if pick == "max" and weight != "geometry":
         raise ConfigError("pick=max needs weight=geometry")
     weights = pixel_weights(request, weight, geometry_options)
@@ -147,7 +153,9 @@ def _dart_throwing(rows, cols, height, width, radius, k):
     return accepted[:count]
 
 
-def poisson_disk_indices(shape, candidates, k, rng, weights=None, min_distance=None) -> tuple[np.ndarray, float]:
+def poisson_disk_indices(
+    shape, candidates, k, rng, weights=None, min_distance=None
+) -> tuple[np.ndarray, float]:
     """Dart throwing over one visiting order, at the largest radius (bisection) giving k."""
     if k == 0:
         return np.empty(0, dtype=np.int64), math.inf
@@ -181,8 +189,14 @@ def poisson_disk_indices(shape, candidates, k, rng, weights=None, min_distance=N
 
 
 @register_sampler("poisson-disk-old")
-def _poisson_disk(request, rng, *, weight: Weight = "uniform", min_distance: MinDistance | None = None,
-                  **geometry_options: Unpack[ReliabilityOptions]):
+def _poisson_disk(
+    request,
+    rng,
+    *,
+    weight: Weight = "uniform",
+    min_distance: MinDistance | None = None,
+    **geometry_options: Unpack[ReliabilityOptions],
+):
     weights = pixel_weights(request, weight, geometry_options)
     candidates, what = _candidates(request, weights)
     k = request.checked_k(candidates.size, what)

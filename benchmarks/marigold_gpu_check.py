@@ -49,7 +49,9 @@ def _backend(device: str, dtype: str, **options):
     from geosparse.completion.marigold import MarigoldDCBackend, MarigoldDCConfig
     from geosparse.completion.marigold_toy import toy_pipeline
 
-    config = MarigoldDCConfig(device=device, dtype=dtype, seed=SEED, **{"processing_resolution": 0, **options})
+    config = MarigoldDCConfig(
+        device=device, dtype=dtype, seed=SEED, **{"processing_resolution": 0, **options}
+    )
     return MarigoldDCBackend(config, pipeline=toy_pipeline())
 
 
@@ -59,8 +61,15 @@ def _guided_from_cpu_noise(device: str, dtype: str, rgb, sparse) -> np.ndarray:
 
     backend = _backend(device, dtype, steps=AGREEMENT_STEPS)
     pipe, settings = backend.pipeline, backend.settings
-    inputs, _ = guidance.prepare_inputs(pipe, rgb, sparse, settings, generator=torch.Generator().manual_seed(0),
-                                        device=backend.device, dtype=backend.dtype)
+    inputs, _ = guidance.prepare_inputs(
+        pipe,
+        rgb,
+        sparse,
+        settings,
+        generator=torch.Generator().manual_seed(0),
+        device=backend.device,
+        dtype=backend.dtype,
+    )
     cpu_noise = torch.randn(inputs.image_latent.shape, generator=torch.Generator().manual_seed(SEED))
     state = guidance.start_run(cpu_noise.to(backend.device, backend.dtype), settings, backend.dtype)
     pipe.scheduler.set_timesteps(settings.steps, device=backend.device)
@@ -84,13 +93,21 @@ def check_agreement() -> bool:
     bf16_mean = float(np.abs(cuda_bf16 - cpu_fp32).mean())
     cpu_bf16_mean = float(np.abs(cpu_bf16 - cpu_fp32).mean())
     bf16_bound = 2 * cpu_bf16_mean + BF16_SLACK_M
-    ok_fp32, ok_bf16 = fp32_max <= FP32_TOLERANCE_M, bool(np.isfinite(cuda_bf16).all()) and bf16_mean <= bf16_bound
+    ok_fp32, ok_bf16 = (
+        fp32_max <= FP32_TOLERANCE_M,
+        bool(np.isfinite(cuda_bf16).all()) and bf16_mean <= bf16_bound,
+    )
     print(f"agreement, {AGREEMENT_STEPS} guided steps, 48x32, same CPU noise:")
-    print(f"  CUDA fp32 (TF32 off) vs CPU fp32: max |diff| {fp32_max:.2e} m "
-          f"(tolerance {FP32_TOLERANCE_M:.0e}) {'ok' if ok_fp32 else 'FAILED'}")
-    print(f"  CUDA bf16 vs CPU fp32: mean |diff| {bf16_mean:.4f} m, max {np.abs(cuda_bf16 - cpu_fp32).max():.4f} m "
-          f"(bound {bf16_bound:.4f} = 2 x CPU bf16's {cpu_bf16_mean:.4f} + {BF16_SLACK_M}) "
-          f"{'ok' if ok_bf16 else 'FAILED'}")
+    print(
+        f"  CUDA fp32 (TF32 off) vs CPU fp32: max |diff| {fp32_max:.2e} m "
+        f"(tolerance {FP32_TOLERANCE_M:.0e}) {'ok' if ok_fp32 else 'FAILED'}"
+    )
+    print(
+        f"  CUDA bf16 vs CPU fp32: mean |diff| {bf16_mean:.4f} m, max "
+        f"{np.abs(cuda_bf16 - cpu_fp32).max():.4f} m "
+        f"(bound {bf16_bound:.4f} = 2 x CPU bf16's {cpu_bf16_mean:.4f} + {BF16_SLACK_M}) "
+        f"{'ok' if ok_bf16 else 'FAILED'}"
+    )
     print(f"  CUDA bf16 vs CPU bf16: mean |diff| {np.abs(cuda_bf16 - cpu_bf16).mean():.4f} m (not checked)")
     return ok_fp32 and ok_bf16
 

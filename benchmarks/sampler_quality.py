@@ -5,7 +5,8 @@ reference; the package's implementation) the evaluation harness runs both on the
 sampler study (``scripts/sampler_study.py``), with its seeds: ``synthetic-gt`` and
 ``synthetic-sensor`` (12 synthetic rooms at 320×240, seed 0) and ``real`` (the real Kinect
 frames of ../shared/data/rgbd at 304×228, sampled pixels left out of the metrics, seeds 0–2),
-K ∈ {100, 200, 300, 500}, the ``linear`` and ``colorization`` backends. It writes ``OUT/report.md``: per setting and K the
+K ∈ {100, 200, 300, 500}, the ``linear`` and ``colorization`` backends. It writes ``OUT/report.md``: per
+setting and K the
 paired change of completion MAE (new − old, in % of old's MAE) with its 95 % bootstrap CI, and
 the paired change of the coverage distance (mean pixel distance from a valid pixel to its
 nearest sample) with its CI. Resumable: run it again to continue.
@@ -72,13 +73,18 @@ def cell(values) -> str:
 
 
 def report_lines(name: str, new: str, old: str, records) -> list[str]:
-    lines = [f"### {name}: against `{old}`, seeds {sorted({r['seed'] for r in records})}", "",
-             "| K | " + " | ".join(f"ΔMAE {b}" for b in BACKENDS) + " | Δcoverage | frames |",
-             "|---|" + "---|" * (len(BACKENDS) + 2)]
+    lines = [
+        f"### {name}: against `{old}`, seeds {sorted({r['seed'] for r in records})}",
+        "",
+        "| K | " + " | ".join(f"ΔMAE {b}" for b in BACKENDS) + " | Δcoverage | frames |",
+        "|---|" + "---|" * (len(BACKENDS) + 2),
+    ]
     for k in KS:
         mae = [paired_percent(records, b, k, new, old, "mae") for b in BACKENDS]
         coverage = paired_percent(records, BACKENDS[0], k, new, old, "coverage")
-        lines.append(f"| {k} | " + " | ".join(cell(m) for m in mae) + f" | {cell(coverage)} | {coverage[3]} |")
+        lines.append(
+            f"| {k} | " + " | ".join(cell(m) for m in mae) + f" | {cell(coverage)} | {coverage[3]} |"
+        )
     return lines + [""]
 
 
@@ -92,17 +98,28 @@ def main() -> None:
     found = settings(args.quick)
     if args.only:
         found = {name: v for name, v in found.items() if name in args.only.split(",")}
-    lines = ["# Fast samplers against the implementations they replaced", "",
-             "Paired per-frame change (new − old, mean over frames of the per-frame mean over seeds) "
-             "in % of the old implementation's mean, with the 95 % bootstrap CI of the paired "
-             "difference; **bold** where the CI excludes 0. Coverage: mean distance in pixels from a "
-             "valid pixel to its nearest sample.", ""]
+    lines = [
+        "# Fast samplers against the implementations they replaced",
+        "",
+        "Paired per-frame change (new − old, mean over frames of the per-frame mean over seeds) "
+        "in % of the old implementation's mean, with the 95 % bootstrap CI of the paired "
+        "difference; **bold** where the CI excludes 0. Coverage: mean distance in pixels from a "
+        "valid pixel to its nearest sample.",
+        "",
+    ]
     for new, old in PAIRS.items():  # the samplers whose law changed first
         lines += [f"## `{new}`", ""]
         for name, (dataset, options, exclude, seeds) in found.items():
             config = EvaluationConfig(
-                dataset=dataset, dataset_options=options, ks=KS, samplers=(old, new), backends=BACKENDS,
-                seeds=tuple(args.seeds or seeds), exclude_sampled=exclude, figures=0, plots=False,
+                dataset=dataset,
+                dataset_options=options,
+                ks=KS,
+                samplers=(old, new),
+                backends=BACKENDS,
+                seeds=tuple(args.seeds or seeds),
+                exclude_sampled=exclude,
+                figures=0,
+                plots=False,
                 bootstrap_resamples=2000,
             )
             out = args.out / name / new.replace(":", "_").replace("=", "-")

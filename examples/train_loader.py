@@ -38,7 +38,8 @@ def plane_frames(count: int, seed: int, width: int, height: int) -> list[Frame]:
     frames = []
     for i in range(count):
         planes = [
-            rng.uniform(1.5, 4.0) / (1 + rng.uniform(-0.5, 0.5) * xn[None, :] + rng.uniform(-0.5, 0.5) * yn[:, None])
+            rng.uniform(1.5, 4.0)
+            / (1 + rng.uniform(-0.5, 0.5) * xn[None, :] + rng.uniform(-0.5, 0.5) * yn[:, None])
             for _ in range(2)
         ]
         step = rng.integers(width // 4, 3 * width // 4)
@@ -77,13 +78,17 @@ def main() -> None:
     parser.add_argument("--k", type=int, nargs=2, default=(100, 500), metavar=("LOW", "HIGH"))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--size", type=int, nargs=2, default=(320, 240), metavar=("WIDTH", "HEIGHT"))
-    parser.add_argument("--sampler", default="geometry", help="the sampler of the transform and the batched draw")
+    parser.add_argument(
+        "--sampler", default="geometry", help="the sampler of the transform and the batched draw"
+    )
     args = parser.parse_args()
 
     frames, source = load_frames(args.frames, args.seed, *args.size)
     height, width = frames[0].depth.shape
-    print(f"{len(frames)} frames of {width}x{height} from {source}; 2 workers, batch {args.batch_size}, "
-          f"sampler {args.sampler}")
+    print(
+        f"{len(frames)} frames of {width}x{height} from {source}; 2 workers, batch {args.batch_size}, "
+        f"sampler {args.sampler}"
+    )
 
     def loader(transform=None) -> DataLoader:
         return DataLoader(gt.FrameDataset(frames, transform), batch_size=args.batch_size, num_workers=2)

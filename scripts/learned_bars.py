@@ -41,12 +41,18 @@ def bar_rows(records: list[dict], learned: str, baselines=BASELINES, resamples: 
             row = {"sampler": sampler, "k": k}
             for backend, per_frame in values.items():
                 v = np.array(list(per_frame.values()))
-                row[backend] = (float(v.mean()) if v.size else float("nan"),
-                                *bootstrap_mean_ci(v, n_resamples=resamples), int(v.size))
+                row[backend] = (
+                    float(v.mean()) if v.size else float("nan"),
+                    *bootstrap_mean_ci(v, n_resamples=resamples),
+                    int(v.size),
+                )
             for baseline in baselines:
                 common = sorted(values[learned].keys() & values[baseline].keys())
-                c = compare_paired([values[learned][f] for f in common], [values[baseline][f] for f in common],
-                                   n_resamples=resamples)
+                c = compare_paired(
+                    [values[learned][f] for f in common],
+                    [values[baseline][f] for f in common],
+                    n_resamples=resamples,
+                )
                 row[f"vs {baseline}"] = c
             row["beats both"] = all(row[f"vs {b}"].mean_difference < 0 for b in baselines)
             row["significant"] = all(row[f"vs {b}"].ci_high < 0 for b in baselines)
@@ -55,9 +61,13 @@ def bar_rows(records: list[dict], learned: str, baselines=BASELINES, resamples: 
 
 
 def markdown(rows: list[dict], learned: str, title: str, baselines=BASELINES) -> str:
-    head = (f"| sampler | K | {learned} MAE [95% CI] | "
-            + " | ".join(f"{b} MAE [95% CI]" for b in baselines) + " | "
-            + " | ".join(f"{learned} − {b} [95% CI], p" for b in baselines) + " | lower than both |")
+    head = (
+        f"| sampler | K | {learned} MAE [95% CI] | "
+        + " | ".join(f"{b} MAE [95% CI]" for b in baselines)
+        + " | "
+        + " | ".join(f"{learned} − {b} [95% CI], p" for b in baselines)
+        + " | lower than both |"
+    )
     lines = [f"**{title}**", "", head, "|" + "---|" * (4 + 2 * len(baselines))]
     for row in rows:
         cells = [f"`{row['sampler']}`", str(row["k"])]

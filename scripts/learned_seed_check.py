@@ -47,8 +47,11 @@ def relative_change(model: dict[str, float], reference: dict[str, float]) -> tup
 
 
 def table(study: Path, seed_prefix: str, seed_spec: str) -> list[str]:
-    header = "| evaluation | test sampler | seed-1 `uniform` | " + " | ".join(
-        f"trained on {name}" for name in TRAINING if name != "uniform") + " |"
+    header = (
+        "| evaluation | test sampler | seed-1 `uniform` | "
+        + " | ".join(f"trained on {name}" for name in TRAINING if name != "uniform")
+        + " |"
+    )
     lines = [header, "|" + "---|" * (len(TRAINING) + 2)]
     reference_spec = model_spec(study, "uniform")
     for name, suffix in EVALUATIONS.items():
@@ -60,10 +63,16 @@ def table(study: Path, seed_prefix: str, seed_spec: str) -> list[str]:
         for sampler in TEST_SAMPLERS:
             reference = mean_over_k(records, reference_spec, sampler)
             cells = [relative_change(mean_over_k(seed_records, seed_spec, sampler), reference)]
-            cells += [relative_change(mean_over_k(records, model_spec(study, other), sampler), reference)
-                      for other in TRAINING if other != "uniform"]
-            lines.append(f"| {name} | `{sampler}` | " + " | ".join(
-                f"{m:+.1f}% [{lo:+.1f}, {hi:+.1f}]" for m, lo, hi in cells) + " |")
+            cells += [
+                relative_change(mean_over_k(records, model_spec(study, other), sampler), reference)
+                for other in TRAINING
+                if other != "uniform"
+            ]
+            lines.append(
+                f"| {name} | `{sampler}` | "
+                + " | ".join(f"{m:+.1f}% [{lo:+.1f}, {hi:+.1f}]" for m, lo, hi in cells)
+                + " |"
+            )
     return lines
 
 

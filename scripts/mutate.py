@@ -49,11 +49,28 @@ COPIED = ("src", "tests")
 #: decorators left out in the work copy: the function computes the same without them
 LEFT_OUT = re.compile(r"^(numba\.njit|functools\.cache|functools\.lru_cache)\b")
 #: mutmut's exit-code verdicts, folded into the columns of the summary
-VERDICTS = {1: "killed", 3: "killed", 36: "timeout", -24: "timeout", 24: "timeout", 152: "timeout",
-            255: "timeout", 0: "survived", 5: "no tests", 33: "no tests", None: "not checked"}
+VERDICTS = {
+    1: "killed",
+    3: "killed",
+    36: "timeout",
+    -24: "timeout",
+    24: "timeout",
+    152: "timeout",
+    255: "timeout",
+    0: "survived",
+    5: "no tests",
+    33: "no tests",
+    None: "not checked",
+}
 #: a group's keys that are merged into [tool.mutmut]; pytest_add_cli_args is appended
-GROUP_KEYS = ("only_mutate", "pytest_add_cli_args_test_selection", "pytest_add_cli_args",
-              "process_isolation", "forkserver_warmup", "preload_modules")
+GROUP_KEYS = (
+    "only_mutate",
+    "pytest_add_cli_args_test_selection",
+    "pytest_add_cli_args",
+    "process_isolation",
+    "forkserver_warmup",
+    "preload_modules",
+)
 PRELOAD_FILE = "mutation-preload.txt"
 
 
@@ -64,15 +81,20 @@ def project_config() -> tuple[dict, dict]:
     for name, group in groups.items():
         unknown = set(group) - set(GROUP_KEYS)
         if unknown or "only_mutate" not in group:
-            sys.exit(f"error: [tool.mutate-groups.{name}] needs only_mutate and takes {', '.join(GROUP_KEYS)}; "
-                     f"got {sorted(group)}")
+            sys.exit(
+                f"error: [tool.mutate-groups.{name}] needs only_mutate and takes {', '.join(GROUP_KEYS)}; "
+                f"got {sorted(group)}"
+            )
     return tool["mutmut"], groups
 
 
 def group_config(shared: dict, group: dict) -> dict:
     """The [tool.mutmut] table of one group's work copy."""
     config = {**shared, **{k: v for k, v in group.items() if k != "pytest_add_cli_args"}}
-    config["pytest_add_cli_args"] = [*shared.get("pytest_add_cli_args", []), *group.get("pytest_add_cli_args", [])]
+    config["pytest_add_cli_args"] = [
+        *shared.get("pytest_add_cli_args", []),
+        *group.get("pytest_add_cli_args", []),
+    ]
     if group.get("preload_modules"):
         config["preload_modules_file"] = PRELOAD_FILE
     return config
@@ -135,7 +157,9 @@ def sync_copy(work: Path, files: list[Path], config: dict) -> None:
         sources = [p for p in source.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
         if (work / name).is_dir():  # a module moved away must not linger
             kept = {p.relative_to(ROOT) for p in sources}
-            for stale in [p for p in (work / name).rglob("*") if p.is_file() and "__pycache__" not in p.parts]:
+            for stale in [
+                p for p in (work / name).rglob("*") if p.is_file() and "__pycache__" not in p.parts
+            ]:
                 if stale.relative_to(work) not in kept:
                     stale.unlink()
         for path in sources:
@@ -165,7 +189,9 @@ def pyproject_text(config: dict) -> str:
         return ("true" if v else "false") if isinstance(v, bool) else json.dumps(v)
 
     table = "".join(f"{key} = {value(v)}\n" for key, v in config.items() if key != "preload_modules")
-    return "".join(kept).rstrip() + "\n\n# written by scripts/mutate.py for this group\n[tool.mutmut]\n" + table
+    return (
+        "".join(kept).rstrip() + "\n\n# written by scripts/mutate.py for this group\n[tool.mutmut]\n" + table
+    )
 
 
 def module_name(path: Path, config: dict) -> str:
@@ -208,8 +234,12 @@ def main() -> int:
     parser.add_argument("--max-children", type=int, default=2, help="parallel mutant runs (default 2)")
     parser.add_argument("--fresh", action="store_true", help="forget the group's earlier results first")
     parser.add_argument("--summary-only", action="store_true", help="print the scores of the last run")
-    parser.add_argument("mutants", nargs="*", help="retest only these mutants (names or globs that start "
-                        "with the module, such as geosparse.samplers.*)")
+    parser.add_argument(
+        "mutants",
+        nargs="*",
+        help="retest only these mutants (names or globs that start "
+        "with the module, such as geosparse.samplers.*)",
+    )
     args = parser.parse_args()
     shared, groups = project_config()
     chosen = args.group or list(groups)
@@ -221,7 +251,11 @@ def main() -> int:
         files = mutated_files(config, name)
         work = BUILD / name
         modules = [module_name(f, config) for f in files]
-        names = [n for n in args.mutants if any(n.startswith(m + ".") or fnmatch.fnmatch(m + ".x", n) for m in modules)]
+        names = [
+            n
+            for n in args.mutants
+            if any(n.startswith(m + ".") or fnmatch.fnmatch(m + ".x", n) for m in modules)
+        ]
         if args.mutants and not names:
             continue
         if not args.summary_only:

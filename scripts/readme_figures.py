@@ -1,6 +1,6 @@
 """Regenerate the sampler pictures of the README from the real frames in ../shared/data/rgbd.
 
-    python scripts/readme_figures.py [--out docs/images]
+python scripts/readme_figures.py [--out docs/images]
 """
 
 from __future__ import annotations
@@ -28,13 +28,23 @@ def main() -> None:
         rgb = load_rgb(folder / colour)
         intr = gs.Intrinsics.preset(intr_name)
         normals = gs.estimate_normals(depth, intr)
-        samplers = {"uniform": "uniform", "geometry (the paper)": "geometry",
-                    "weighted poisson-disk (recommended)": RECOMMENDED_SAMPLER}
-        samples = {label: gs.sample(depth, args.k, sampler=spec, intrinsics=intr, normals=normals, seed=0)
-                   for label, spec in samplers.items()}
+        samplers = {
+            "uniform": "uniform",
+            "geometry (the paper)": "geometry",
+            "weighted poisson-disk (recommended)": RECOMMENDED_SAMPLER,
+        }
+        samples = {
+            label: gs.sample(depth, args.k, sampler=spec, intrinsics=intr, normals=normals, seed=0)
+            for label, spec in samplers.items()
+        }
         out = Path(args.out) / f"samplers_{name}.png"
-        save_sampler_comparison_png(out, rgb, gs.reliability(normals), samples,
-                                    f"{name}: reliability and K = {args.k} points of each sampler")
+        save_sampler_comparison_png(
+            out,
+            rgb,
+            gs.reliability(normals),
+            samples,
+            f"{name}: reliability and K = {args.k} points of each sampler",
+        )
         print(f"wrote {out}")
 
 

@@ -67,9 +67,11 @@ def studies(quick: bool) -> dict[str, EvaluationConfig]:
     if RGBD.is_dir():
         # at 304×228 (the Marigold-DC protocol's size) colorization costs ≈ 1 s a frame, 8× less than at VGA
         configs["real"] = EvaluationConfig(
-            dataset="rgbd-folder", dataset_options={"path": str(RGBD), "protocol": "marigold-dc-nyu"},
+            dataset="rgbd-folder",
+            dataset_options={"path": str(RGBD), "protocol": "marigold-dc-nyu"},
             exclude_sampled=True,
-            seeds=(0,) if quick else (0, 1, 2), **common,
+            seeds=(0,) if quick else (0, 1, 2),
+            **common,
         )
     else:
         print(f"(real frames {RGBD} absent: the study runs on synthetic data only)")
@@ -81,8 +83,11 @@ def pct(value: float) -> str:
 
 
 def comparison(summary, backend: str, k: int, sampler: str, metric: str = "mae") -> dict:
-    return next(c for c in summary.comparisons
-                if (c["backend"], c["k"], c["sampler"], c["metric"]) == (backend, k, sampler, metric))
+    return next(
+        c
+        for c in summary.comparisons
+        if (c["backend"], c["k"], c["sampler"], c["metric"]) == (backend, k, sampler, metric)
+    )
 
 
 def relative_ci(summary, backend, k, sampler) -> tuple[float, float, float, float]:
@@ -109,7 +114,9 @@ def table(summary, backend: str, has_input_error: bool) -> list[str]:
         lo_k, hi_k = summary.row(backend, KS[0], sampler), summary.row(backend, KS[-1], sampler)
         cells.append(f"{lo_k.get('mean_coverage', math.nan):.1f} / {hi_k.get('mean_coverage', math.nan):.1f}")
         if has_input_error:
-            cells.append(f"{lo_k.get('mean_input_mae', math.nan):.3f} / {hi_k.get('mean_input_mae', math.nan):.3f}")
+            cells.append(
+                f"{lo_k.get('mean_input_mae', math.nan):.3f} / {hi_k.get('mean_input_mae', math.nan):.3f}"
+            )
         lines.append(f"| `{sampler}` | " + " | ".join(cells) + " |")
     return lines
 
@@ -142,8 +149,14 @@ def plot(summaries: dict, path: Path) -> None:
                 if rel[:, 0].mean() > OFF_SCALE_PCT:
                     off_scale.append(f"{sampler} {rel[:, 0].mean():+.0f}%")
                     continue
-                ax.errorbar(KS, rel[:, 0], yerr=[rel[:, 0] - rel[:, 1], rel[:, 2] - rel[:, 0]],
-                            marker="o", capsize=3, label=sampler)
+                ax.errorbar(
+                    KS,
+                    rel[:, 0],
+                    yerr=[rel[:, 0] - rel[:, 1], rel[:, 2] - rel[:, 0]],
+                    marker="o",
+                    capsize=3,
+                    label=sampler,
+                )
             ax.axhline(0, color="black", lw=0.8)
             title = f"{name}, {backend}"
             if off_scale:
@@ -159,8 +172,10 @@ def plot(summaries: dict, path: Path) -> None:
 def overview(summaries: dict) -> list[str]:
     """One row per sampler: mean MAE change over K per setting, and the K with a CI below 0."""
     settings = [(name, backend) for name in summaries for backend in BACKENDS]
-    lines = ["| sampler | " + " | ".join(f"{n}, {b}" for n, b in settings) + " |",
-             "|" + "---|" * (len(settings) + 1)]
+    lines = [
+        "| sampler | " + " | ".join(f"{n}, {b}" for n, b in settings) + " |",
+        "|" + "---|" * (len(settings) + 1),
+    ]
     for sampler in SAMPLERS[1:]:
         cells = []
         for name, backend in settings:
@@ -171,26 +186,46 @@ def overview(summaries: dict) -> list[str]:
 
 
 def report(summaries: dict, configs: dict, out: Path) -> str:
-    lines = ["# Sampler study", "",
-             "Paired per-frame change of MAE against `uniform` (negative = better), mean over frames "
-             "and seeds, with the 95% bootstrap CI of the paired difference expressed in % of uniform's "
-             "MAE; **bold** where the whole CI is below 0. Coverage: mean distance from a valid pixel "
-             "to its nearest sample. Input MAE: error of the K sampled values against the truth.", "",
-             "## Overview", "", "Mean MAE change against uniform over the four K, and (in brackets) at how "
-             "many K the CI lies entirely below 0.", "", *overview(summaries), ""]
+    lines = [
+        "# Sampler study",
+        "",
+        "Paired per-frame change of MAE against `uniform` (negative = better), mean over frames "
+        "and seeds, with the 95% bootstrap CI of the paired difference expressed in % of uniform's "
+        "MAE; **bold** where the whole CI is below 0. Coverage: mean distance from a valid pixel "
+        "to its nearest sample. Input MAE: error of the K sampled values against the truth.",
+        "",
+        "## Overview",
+        "",
+        "Mean MAE change against uniform over the four K, and (in brackets) at how "
+        "many K the CI lies entirely below 0.",
+        "",
+        *overview(summaries),
+        "",
+    ]
     for name, summary in summaries.items():
         cfg = configs[name]
         n_frames = max(r["n_frames"] for r in summary.rows)
         options = {**cfg.dataset_options}
         if "path" in options:  # as the reader of the report would write it, from the repository root
             options["path"] = os.path.relpath(options["path"], REPO)
-        lines += [f"## {name}", "", f"dataset `{cfg.dataset}` {options}, "
-                  f"{n_frames} frames, seeds {list(cfg.seeds)}, exclude_sampled={cfg.exclude_sampled}", ""]
+        lines += [
+            f"## {name}",
+            "",
+            f"dataset `{cfg.dataset}` {options}, "
+            f"{n_frames} frames, seeds {list(cfg.seeds)}, exclude_sampled={cfg.exclude_sampled}",
+            "",
+        ]
         for backend in BACKENDS:
             best, mean_rel, wins = best_sampler(summary, backend)
-            lines += [f"### backend `{backend}`", "", *table(summary, backend, name == "synthetic-sensor"), "",
-                      f"Lowest mean MAE: `{best}` ({pct(mean_rel)} on average over K; CI below 0 "
-                      f"at {wins} of {len(KS)} K).", ""]
+            lines += [
+                f"### backend `{backend}`",
+                "",
+                *table(summary, backend, name == "synthetic-sensor"),
+                "",
+                f"Lowest mean MAE: `{best}` ({pct(mean_rel)} on average over K; CI below 0 "
+                f"at {wins} of {len(KS)} K).",
+                "",
+            ]
     lines += ["![relative MAE](relative_mae.png)", ""]
     text = "\n".join(lines)
     with atomic_write(out / "report.md") as tmp:

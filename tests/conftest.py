@@ -23,7 +23,9 @@ REAL_FRAMES = {
 def real_frame_dir(name: str) -> Path:
     folder = RGBD / name
     if not (folder / "depth.png").is_file():
-        pytest.skip(f"real RGB-D frame {folder} is absent (it lives in ../shared/data/rgbd beside the project)")
+        pytest.skip(
+            f"real RGB-D frame {folder} is absent (it lives in ../shared/data/rgbd beside the project)"
+        )
     return folder
 
 

@@ -43,8 +43,12 @@ def stratified(weights: np.ndarray, k: int, rng: np.random.Generator, pick_max: 
     h, w = weights.shape
     row_edges, col_edges = stratified_grid((h, w), k)
     cells = [
-        [y * w + x for y in range(row_edges[i], row_edges[i + 1]) for x in range(col_edges[j], col_edges[j + 1])
-         if weights[y, x] > 0]
+        [
+            y * w + x
+            for y in range(row_edges[i], row_edges[i + 1])
+            for x in range(col_edges[j], col_edges[j + 1])
+            if weights[y, x] > 0
+        ]
         for i in range(row_edges.size - 1)
         for j in range(col_edges.size - 1)
     ]

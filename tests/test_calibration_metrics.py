@@ -89,7 +89,9 @@ def test_ties_follow_pixel_order_in_large_arrays_too():
     assert curve[0] == 58.0
     # the ratio ranks the same way: top ⌈0.07·100⌉ = 7 (0.07·100 is 7.000…1 in binary) = evens 0..12,
     # mean 6; bottom 50 = the odds, mean 50
-    assert uncertainty_mae_ratio(error, np.tile([1.0, 0.0], 50), top=0.07, bottom=0.5) == pytest.approx(6 / 50)
+    assert uncertainty_mae_ratio(error, np.tile([1.0, 0.0], 50), top=0.07, bottom=0.5) == pytest.approx(
+        6 / 50
+    )
 
 
 def test_fractions_that_are_not_exact_in_binary_count_the_pixels_they_stand_for():
@@ -253,8 +255,15 @@ class _Calibrated:
 
 def _run(tmp_path, k=4, exclude_sampled=False):
     config = EvaluationConfig(
-        dataset="calibration-plane", ks=(k,), samplers=("uniform",), backends=("test-calibrated", "nearest"),
-        seeds=(0, 1), bootstrap_resamples=50, progress=False, plots=False, figures=0,
+        dataset="calibration-plane",
+        ks=(k,),
+        samplers=("uniform",),
+        backends=("test-calibrated", "nearest"),
+        seeds=(0, 1),
+        bootstrap_resamples=50,
+        progress=False,
+        plots=False,
+        figures=0,
         exclude_sampled=exclude_sampled,
     )
     summary = run_evaluation(config, tmp_path)
@@ -304,6 +313,9 @@ def test_a_backend_without_intervals_keeps_its_record_and_the_report_copes(tmp_p
     assert cells["nearest"]["mean_cover68"] == "–" and cells["nearest"]["mean_n_bounded"] == "0.000000"
     md = (tmp_path / "summary.md").read_text()
     calibrated, nearest = md.split("## Backend `nearest`")
-    assert "| delta1 | ause_mae | cover68 | cover95 | coverage | n_bounded | unc_ratio_top10_bottom50 |" in calibrated
+    assert (
+        "| delta1 | ause_mae | cover68 | cover95 | coverage | n_bounded | unc_ratio_top10_bottom50 |"
+        in calibrated
+    )
     # a backend without intervals keeps its columns: no column of "–" for fields it never has
     assert "| delta1 | coverage | n_bounded |" in nearest and "cover68" not in nearest

@@ -30,9 +30,23 @@ def test_sample_real_frames_prefers_camera_facing_pixels(name, tmp_path, capsys)
     mean_cos = {}
     for sampler in ("geometry", "uniform"):
         out = tmp_path / f"{sampler}.npy"
-        code, _, err = run_cli(capsys, "sample", *common, "--rgb", colour_file(folder), "--sampler", sampler,
-                               "--seed", 0, "--out", out, "--preview", tmp_path / f"{sampler}.png",
-                               "--reliability-out", tmp_path / f"{sampler}-rel.png")
+        code, _, err = run_cli(
+            capsys,
+            "sample",
+            *common,
+            "--rgb",
+            colour_file(folder),
+            "--sampler",
+            sampler,
+            "--seed",
+            0,
+            "--out",
+            out,
+            "--preview",
+            tmp_path / f"{sampler}.png",
+            "--reliability-out",
+            tmp_path / f"{sampler}-rel.png",
+        )
         assert code == 0, err
         sparse = np.load(out)
         assert np.count_nonzero(sparse) == 500
@@ -48,9 +62,22 @@ def test_sample_real_frames_prefers_camera_facing_pixels(name, tmp_path, capsys)
 
 def test_reliability_command(tmp_path, capsys):
     folder = real_frame_dir("tum")
-    code, out, err = run_cli(capsys, "reliability", "--depth", folder / "depth.png", "--depth-scale", 5000,
-                             "--intrinsics", "tum", "--out", tmp_path / "rel.png", "--npy", tmp_path / "rel.npy",
-                             "--beta", 4)
+    code, out, err = run_cli(
+        capsys,
+        "reliability",
+        "--depth",
+        folder / "depth.png",
+        "--depth-scale",
+        5000,
+        "--intrinsics",
+        "tum",
+        "--out",
+        tmp_path / "rel.png",
+        "--npy",
+        tmp_path / "rel.npy",
+        "--beta",
+        4,
+    )
     assert code == 0, err
     score = np.load(tmp_path / "rel.npy")
     # a thin layer: exactly the library's score of the frame (which test_reliability checks
@@ -74,10 +101,24 @@ def test_reliability_command_on_an_analytic_plane(tmp_path, capsys):
     np.save(tmp_path / "plane.npy", depth)
     np.save(tmp_path / "labels.npy", np.where(u < 20, 3, 7).astype(np.int32))
     (tmp_path / "table.json").write_text('{"3": 0.25, "7": 1.0}')
-    code, out, err = run_cli(capsys, "reliability", "--depth", tmp_path / "plane.npy",
-                             "--intrinsics", f"{fx},{fy},{cx},{cy}", "--beta", 2,
-                             "--terms", f"semantic={tmp_path / 'table.json'}", "--labels", tmp_path / "labels.npy",
-                             "--out", tmp_path / "rel.png", "--npy", tmp_path / "rel.npy")
+    code, out, err = run_cli(
+        capsys,
+        "reliability",
+        "--depth",
+        tmp_path / "plane.npy",
+        "--intrinsics",
+        f"{fx},{fy},{cx},{cy}",
+        "--beta",
+        2,
+        "--terms",
+        f"semantic={tmp_path / 'table.json'}",
+        "--labels",
+        tmp_path / "labels.npy",
+        "--out",
+        tmp_path / "rel.png",
+        "--npy",
+        tmp_path / "rel.npy",
+    )
     assert code == 0, err
     p = depth[..., None] * rays
     cos = np.abs(p @ normal) / np.linalg.norm(p, axis=2)
@@ -129,21 +170,45 @@ def test_errors(frame, capsys):
     Image.fromarray(np.full((48, 64), 2000, np.uint16)).save(png)
     (frame / "cut.png").write_bytes(png.read_bytes()[:60])
     expect_error(capsys, frame, "--depth", frame / "cut.png", *i, "-k", 5, match="cannot read")
-    code, _, err = run_cli(capsys, "sample", "--depth", frame / "nan.npy", *i, "-k", 5,
-                           "--nonfinite-as-invalid", "--out", frame / "ok.npy")
+    code, _, err = run_cli(
+        capsys,
+        "sample",
+        "--depth",
+        frame / "nan.npy",
+        *i,
+        "-k",
+        5,
+        "--nonfinite-as-invalid",
+        "--out",
+        frame / "ok.npy",
+    )
     assert code == 0 and (frame / "ok.npy").is_file()
 
 
 def test_scale_warning_is_one_line(capsys, tmp_path):
     Image.fromarray(np.full((48, 64), 12000, np.uint16)).save(tmp_path / "tum.png")
-    code, _, err = run_cli(capsys, "sample", "--depth", tmp_path / "tum.png", "--intrinsics", "60,60,31.5,23.5",
-                           "-k", 5, "--sampler", "uniform", "--out", tmp_path / "s.png")
+    code, _, err = run_cli(
+        capsys,
+        "sample",
+        "--depth",
+        tmp_path / "tum.png",
+        "--intrinsics",
+        "60,60,31.5,23.5",
+        "-k",
+        5,
+        "--sampler",
+        "uniform",
+        "--out",
+        tmp_path / "s.png",
+    )
     assert code == 0
     assert err.startswith("warning: ") and "--depth-scale" in err
 
 
 def test_entry_point_runs():
-    proc = subprocess.run([sys.executable, "-m", "geosparse", "sample", "--help"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "geosparse", "sample", "--help"], capture_output=True, text=True
+    )
     assert proc.returncode == 0 and "--intrinsics" in proc.stdout
     proc = subprocess.run([sys.executable, "-m", "geosparse", "sample"], capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.startswith("error:")
@@ -152,10 +217,23 @@ def test_entry_point_runs():
 def test_default_sampler_is_the_recommended_one(frame, capsys):
     from geosparse.samplers import RECOMMENDED_SAMPLER
 
-    code, out, err = run_cli(capsys, "sample", "--depth", frame / "depth.npy", "--intrinsics", "60,60,31.5,23.5",
-                             "-k", 20, "--seed", 1, "--out", frame / "s.npy")
+    code, out, err = run_cli(
+        capsys,
+        "sample",
+        "--depth",
+        frame / "depth.npy",
+        "--intrinsics",
+        "60,60,31.5,23.5",
+        "-k",
+        20,
+        "--seed",
+        1,
+        "--out",
+        frame / "s.npy",
+    )
     assert code == 0, err
     assert f"({RECOMMENDED_SAMPLER.split(':')[0]})" in out
-    expected = gs.sample(np.load(frame / "depth.npy"), 20, sampler=RECOMMENDED_SAMPLER,
-                         intrinsics="60,60,31.5,23.5", seed=1)
+    expected = gs.sample(
+        np.load(frame / "depth.npy"), 20, sampler=RECOMMENDED_SAMPLER, intrinsics="60,60,31.5,23.5", seed=1
+    )
     np.testing.assert_array_equal(np.load(frame / "s.npy"), expected.depth)

@@ -74,8 +74,14 @@ def test_cli_semantic_term_reads_the_label_map(frame, capsys):
     ]
     labels = np.load(folder / "labels.npy")
     assert main(base + ["--labels", str(folder / "labels.npy")]) == 0
-    expected = sample(depth, 25, sampler="geometry:semantic=nyu40,curvature=1",
-                      intrinsics=Intrinsics(40, 40, 20, 15), seed=3, labels=labels)
+    expected = sample(
+        depth,
+        25,
+        sampler="geometry:semantic=nyu40,curvature=1",
+        intrinsics=Intrinsics(40, 40, 20, 15),
+        seed=3,
+        labels=labels,
+    )
     np.testing.assert_array_equal(np.load(out), expected.depth)
     assert main(base) == 2
     assert "label map" in capsys.readouterr().err
@@ -83,7 +89,7 @@ def test_cli_semantic_term_reads_the_label_map(frame, capsys):
     table = folder / "table.json"
     table.write_text(json.dumps({"1": 1.0, "9": 0.0}))
     spec = base.index("geometry:semantic=nyu40,curvature=1")
-    argv = base[:spec] + [f"geometry:semantic={table}"] + base[spec + 1:]
+    argv = base[:spec] + [f"geometry:semantic={table}"] + base[spec + 1 :]
     assert main(argv + ["--labels", str(folder / "labels.npy")]) == 0
     picked = np.load(out) > 0
     assert picked.sum() == 25 and (labels[picked] == 1).all()

@@ -33,8 +33,18 @@ RUNTIME_ENV = {
     "worker_process_setup_hook": "tests.ray_plugins.register",
     "env_vars": {"PYTHONPATH": str(REPO)},
 }
-SYNTHETIC = ["--dataset", "synthetic", "--frames", "3", "--protocol", "sensor",
-             "--dataset-option", "width=48", "--dataset-option", "height=36"]
+SYNTHETIC = [
+    "--dataset",
+    "synthetic",
+    "--frames",
+    "3",
+    "--protocol",
+    "sensor",
+    "--dataset-option",
+    "width=48",
+    "--dataset-option",
+    "height=36",
+]
 
 
 @pytest.fixture(scope="module")
@@ -49,12 +59,35 @@ def test_an_unreachable_cluster_is_one_error_line_at_once(tmp_path):
     with socket.socket() as probe:  # a port nothing listens on
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    args = ["evaluate", *SYNTHETIC, "--k", "10", "--samplers", "uniform", "--backend", "nearest",
-            "--seeds", "0", "--no-plots", "--no-progress", "--executor", "ray",
-            "--ray-address", f"127.0.0.1:{port}", "--out", str(tmp_path / "run")]
-    done = subprocess.run([sys.executable, "-m", "geosparse", *args], capture_output=True, text=True, timeout=120)
+    args = [
+        "evaluate",
+        *SYNTHETIC,
+        "--k",
+        "10",
+        "--samplers",
+        "uniform",
+        "--backend",
+        "nearest",
+        "--seeds",
+        "0",
+        "--no-plots",
+        "--no-progress",
+        "--executor",
+        "ray",
+        "--ray-address",
+        f"127.0.0.1:{port}",
+        "--out",
+        str(tmp_path / "run"),
+    ]
+    done = subprocess.run(
+        [sys.executable, "-m", "geosparse", *args], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 2
-    assert done.stderr.strip().splitlines()[-1].startswith(f"error: cannot reach the Ray cluster at 127.0.0.1:{port}")
+    assert (
+        done.stderr.strip()
+        .splitlines()[-1]
+        .startswith(f"error: cannot reach the Ray cluster at 127.0.0.1:{port}")
+    )
     assert not (tmp_path / "run").exists()
 
 
@@ -69,15 +102,36 @@ def _exactly_once(records: list[dict], config: EvaluationConfig, frames) -> None
 
 
 def _planes_config(**changes) -> EvaluationConfig:
-    base = dict(dataset="crashing-planes", ks=(5, 15), samplers=("uniform", "geometry"),
-                backends=("sleepy:delay=0.1",), seeds=(0, 1), bootstrap_resamples=200,
-                progress=False, plots=False)
+    base = dict(
+        dataset="crashing-planes",
+        ks=(5, 15),
+        samplers=("uniform", "geometry"),
+        backends=("sleepy:delay=0.1",),
+        seeds=(0, 1),
+        bootstrap_resamples=200,
+        progress=False,
+        plots=False,
+    )
     return EvaluationConfig(**{**base, **changes})
 
 
 def test_ray_gives_the_records_and_summary_of_local(cluster, tmp_path, capsys):
-    args = ["evaluate", *SYNTHETIC, "--k", "10,40,5000", "--samplers", "uniform,geometry",
-            "--backend", "nearest", "--backend", "linear", "--seeds", "0,1", "--no-plots", "--no-progress"]
+    args = [
+        "evaluate",
+        *SYNTHETIC,
+        "--k",
+        "10,40,5000",
+        "--samplers",
+        "uniform,geometry",
+        "--backend",
+        "nearest",
+        "--backend",
+        "linear",
+        "--seeds",
+        "0,1",
+        "--no-plots",
+        "--no-progress",
+    ]
     # K=5000 exceeds the 48x36 pixels: those units fail by themselves under both executors
     assert main([*args, "--out", str(tmp_path / "local")]) == 1
     assert main([*args, "--executor", "ray", "--workers", "2", "--out", str(tmp_path / "ray")]) == 1
@@ -163,8 +217,10 @@ def test_a_frame_that_keeps_killing_workers_is_recorded_failed(cluster, tmp_path
     _exactly_once(records, config, ["p0", "p1", "p2"])
     failed = [r for r in records if r["status"] == "failed"]
     assert {r["frame"] for r in failed} == {"p2"} and len(failed) == summary.n_failed == 2
-    assert all(r["stage"] == "worker" and r["error"].startswith("WorkerLostError: 2 Ray workers died")
-               for r in failed)
+    assert all(
+        r["stage"] == "worker" and r["error"].startswith("WorkerLostError: 2 Ray workers died")
+        for r in failed
+    )
     run = json.loads((tmp_path / "run.json").read_text())["executor"]
     assert run["lost_workers"] == 2 and run["given_up_frames"] == ["p2"]
 
@@ -182,13 +238,22 @@ run_evaluation(EvaluationConfig(**config), out, executor=RayExecutor(workers=2))
 
 
 def test_a_killed_driver_resumes_to_the_summary_of_an_uninterrupted_run(cluster, tmp_path):
-    settings = dict(dataset="crashing-planes", ks=[5, 15], samplers=["uniform", "geometry"],
-                    backends=["sleepy:delay=0.15"], seeds=[0, 1], bootstrap_resamples=200,
-                    progress=False, plots=False)
+    settings = dict(
+        dataset="crashing-planes",
+        ks=[5, 15],
+        samplers=["uniform", "geometry"],
+        backends=["sleepy:delay=0.15"],
+        seeds=[0, 1],
+        bootstrap_resamples=200,
+        progress=False,
+        plots=False,
+    )
     out = tmp_path / "cut"
     driver = subprocess.Popen(
         [sys.executable, "-c", _DRIVER, cluster, json.dumps(settings), str(out), json.dumps(RUNTIME_ENV)],
-        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
     )
     results = out / "results.jsonl"
     deadline = time.monotonic() + 120
@@ -211,8 +276,19 @@ def test_a_killed_driver_resumes_to_the_summary_of_an_uninterrupted_run(cluster,
 
 
 def test_sample_dataset_writes_the_same_files_with_either_executor(cluster, tmp_path):
-    args = ["sample-dataset", *SYNTHETIC, "--sampler", "geometry:beta=2", "--k", "10", "--k", "40",
-            "--seeds", "0,1", "--no-progress"]
+    args = [
+        "sample-dataset",
+        *SYNTHETIC,
+        "--sampler",
+        "geometry:beta=2",
+        "--k",
+        "10",
+        "--k",
+        "40",
+        "--seeds",
+        "0,1",
+        "--no-progress",
+    ]
     assert main([*args, "--out", str(tmp_path / "local")]) == 0
     assert main([*args, "--executor", "ray", "--workers", "2", "--out", str(tmp_path / "ray")]) == 0
     local = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("*.npz"))

@@ -118,13 +118,18 @@ def test_boundary_errors_look_only_inside_the_mask():
 def test_discontinuities_by_hand():
     gt = np.array(
         [
-            [2.0, 2.104, 2.104],  # 0.104 / 2 = 0.052 > 0.05 (relative to the nearer depth: 0.049 to the farther)
+            [
+                2.0,
+                2.104,
+                2.104,
+            ],  # 0.104 / 2 = 0.052 > 0.05 (relative to the nearer depth: 0.049 to the farther)
             [2.0, 2.09, 0.0],  # 0.09 / 2 = 0.045: none; the 0 is invalid
             [2.0, 2.0, 2.0],
         ]
     )
     mask = gt > 0
-    # vertical pairs: (0,2)-(1,2) has an invalid pixel; (1,1)-(2,1) 0.09 / 2.0: none; (0,1)-(1,1) 0.014 / 2.09: none
+    # vertical pairs: (0,2)-(1,2) has an invalid pixel; (1,1)-(2,1) 0.09 / 2.0: none; (0,1)-(1,1) 0.014 /
+    # 2.09: none
     expected = np.array([[True, True, False], [False, False, False], [False, False, False]])
     np.testing.assert_array_equal(discontinuities(gt, mask), expected)
     # the mask drops the pair
@@ -145,7 +150,8 @@ def test_the_band_is_a_euclidean_disk_of_the_radius():
 def test_band_errors_of_a_ramp_across_the_band_by_hand():
     gt = steps(40, height=10)
     # discontinuity pixels: columns 19, 20; the 3-px band: columns 16..23. The prediction ramps
-    # linearly from 1 m at column 16 to 2 m at column 23, so its errors there are 0, 1, 2, 3, −3, −2, −1, 0 sevenths
+    # linearly from 1 m at column 16 to 2 m at column 23, so its errors there are 0, 1, 2, 3, −3, −2, −1, 0
+    # sevenths
     pred = gt.copy()
     pred[:, 16:24] = 1.0 + np.arange(8) / 7.0
     mask = np.ones(gt.shape, bool)
@@ -209,8 +215,15 @@ class _ShiftedStep:
 
 def test_records_hold_the_edge_fields(tmp_path):
     config = EvaluationConfig(
-        dataset="edge-steps", ks=(4,), samplers=("uniform",), backends=("test-shifted-step",), seeds=(0,),
-        bootstrap_resamples=20, progress=False, plots=False, figures=0,
+        dataset="edge-steps",
+        ks=(4,),
+        samplers=("uniform",),
+        backends=("test-shifted-step",),
+        seeds=(0,),
+        bootstrap_resamples=20,
+        progress=False,
+        plots=False,
+        figures=0,
     )
     run_evaluation(config, tmp_path)
     records = {r["frame"]: r for r in map(json.loads, (tmp_path / RESULTS_FILE).read_text().splitlines())}

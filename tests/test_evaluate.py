@@ -253,10 +253,35 @@ def test_cli_synthetic_frames_and_seed(tmp_path, capsys):
     from geosparse.cli import main
 
     out = tmp_path / "run"
-    code = main(["evaluate", "--dataset", "synthetic", "--frames", "2", "--seed", "3", "--protocol", "sensor",
-                 "--dataset-option", "width=64", "--dataset-option", "height=48", "--k", "20",
-                 "--samplers", "uniform,geometry", "--backend", "nearest", "--seeds", "0",
-                 "--no-plots", "--no-progress", "--out", str(out)])
+    code = main(
+        [
+            "evaluate",
+            "--dataset",
+            "synthetic",
+            "--frames",
+            "2",
+            "--seed",
+            "3",
+            "--protocol",
+            "sensor",
+            "--dataset-option",
+            "width=64",
+            "--dataset-option",
+            "height=48",
+            "--k",
+            "20",
+            "--samplers",
+            "uniform,geometry",
+            "--backend",
+            "nearest",
+            "--seeds",
+            "0",
+            "--no-plots",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert {r["frame"] for r in records} == {"synthetic-3-0000", "synthetic-3-0001"}

@@ -8,9 +8,27 @@ import sys
 from geosparse.cli import main
 from geosparse.executors import FrameTask, LocalExecutor
 
-TINY = ["evaluate", "--dataset", "synthetic", "--frames", "2", "--dataset-option", "width=32",
-        "--dataset-option", "height=24", "--k", "10", "--samplers", "uniform", "--backend", "nearest",
-        "--seeds", "0", "--no-plots", "--no-progress"]
+TINY = [
+    "evaluate",
+    "--dataset",
+    "synthetic",
+    "--frames",
+    "2",
+    "--dataset-option",
+    "width=32",
+    "--dataset-option",
+    "height=24",
+    "--k",
+    "10",
+    "--samplers",
+    "uniform",
+    "--backend",
+    "nearest",
+    "--seeds",
+    "0",
+    "--no-plots",
+    "--no-progress",
+]
 
 
 class _CountingJob:

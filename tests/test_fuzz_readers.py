@@ -54,9 +54,11 @@ VALID = {
     "depth.npy": _npy((1.0 + 0.1 * _rows + 0.01 * _cols).astype(np.float32)),
     "depth.pgm": b"P5\n16 12\n65535\n" + (600 + _rows * 16 + _cols).astype("<u2").tobytes(),
     "rgb.png": _png(np.stack([_rows * 20, _cols * 15, _rows + _cols], -1).astype(np.uint8)),
-    "rgb.jpg": (lambda b: (Image.fromarray(np.full((12, 16, 3), 90, np.uint8)).save(b, format="JPEG"), b.getvalue())[1])(
-        io.BytesIO()
-    ),
+    "rgb.jpg": (
+        lambda b: (Image.fromarray(np.full((12, 16, 3), 90, np.uint8)).save(b, format="JPEG"), b.getvalue())[
+            1
+        ]
+    )(io.BytesIO()),
     "labels.png": _png((_rows // 3).astype(np.uint8)),
     "labels.npy": _npy((_cols // 4).astype(np.int32)),
 }
@@ -148,7 +150,9 @@ SCALARS = st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True) 
 def json_values(leaves):
     return st.recursive(
         leaves,
-        lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
+        lambda children: (
+            st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4)
+        ),
         max_leaves=12,
     )
 
@@ -158,7 +162,9 @@ JSON = json_values(SCALARS | LONG)
 #: field is only ever read, hashed or converted at its top level).
 FIELD = SCALARS | st.lists(SCALARS, max_size=2) | st.dictionaries(st.text(max_size=4), SCALARS, max_size=2)
 CAMERA_KEYS = st.sampled_from(["intrinsic_matrix", "width", "height", "depth_scale", "intrinsics"])
-CAMERA = st.dictionaries(CAMERA_KEYS, JSON | st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=9), max_size=4)
+CAMERA = st.dictionaries(
+    CAMERA_KEYS, JSON | st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=9), max_size=4
+)
 
 
 def _text(value) -> str:
@@ -166,7 +172,10 @@ def _text(value) -> str:
 
 
 @FUZZ
-@given(text=st.one_of(st.text(max_size=120), CAMERA.map(_text), JSON.map(_text)), suffix=st.sampled_from([".json", ".txt"]))
+@given(
+    text=st.one_of(st.text(max_size=120), CAMERA.map(_text), JSON.map(_text)),
+    suffix=st.sampled_from([".json", ".txt"]),
+)
 def test_intrinsics_file_reader(folder, text, suffix):
     path = folder / f"camera{suffix}"
     path.write_text(text)
@@ -192,7 +201,10 @@ def rgbd_root(folder) -> Path:
 
 
 @FUZZ
-@given(text=st.one_of(CAMERA.map(_text), JSON.map(_text), st.text(max_size=80)), where=st.sampled_from(["root", "frame"]))
+@given(
+    text=st.one_of(CAMERA.map(_text), JSON.map(_text), st.text(max_size=80)),
+    where=st.sampled_from(["root", "frame"]),
+)
 def test_camera_file_reader(rgbd_root, text, where):
     camera = rgbd_root / "camera.json" if where == "root" else rgbd_root / "a" / "camera.json"
     camera.write_text(text)
@@ -213,7 +225,12 @@ UNIT = st.fixed_dictionaries(
         "backend": st.just("linear") | FIELD,
         "status": st.sampled_from(["ok", "failed"]) | FIELD,
     },
-    optional={"mae": st.floats(0, 10) | FIELD, "rmse": st.floats(0, 10) | FIELD, "coverage": FIELD, "error": FIELD},
+    optional={
+        "mae": st.floats(0, 10) | FIELD,
+        "rmse": st.floats(0, 10) | FIELD,
+        "coverage": FIELD,
+        "error": FIELD,
+    },
 )
 LINES = st.lists(st.one_of(UNIT.map(json.dumps), JSON.map(json.dumps), st.text(max_size=30)), max_size=8)
 
@@ -226,20 +243,36 @@ def test_results_reader_and_report(folder, lines):
     records = _loaded_or_refused(lambda: ResultsStore(path, check=record_problem).records())
     if records is None:
         return
-    config = EvaluationConfig(dataset="synthetic", ks=(10, 20), samplers=("uniform", "geometry"),
-                              backends=("linear",), seeds=(0, 1), bootstrap_resamples=20)
+    config = EvaluationConfig(
+        dataset="synthetic",
+        ks=(10, 20),
+        samplers=("uniform", "geometry"),
+        backends=("linear",),
+        seeds=(0, 1),
+        bootstrap_resamples=20,
+    )
     summary = build_summary(records, config, ["f0", "f1"])  # what the reader accepts, the report takes
     summary_csv(summary)
     summary_markdown(summary, config, 2)
 
 
 @FUZZ
-@given(text=st.one_of(JSON.map(_text), st.text(max_size=80),
-                      st.fixed_dictionaries({"dataset": JSON, "dataset_options": JSON}).map(_text)))
+@given(
+    text=st.one_of(
+        JSON.map(_text),
+        st.text(max_size=80),
+        st.fixed_dictionaries({"dataset": JSON, "dataset_options": JSON}).map(_text),
+    )
+)
 def test_settings_reader(folder, text):
     path = folder / "config.json"
     path.write_text(text)
     stored = _loaded_or_refused(lambda: read_settings(path))
     if stored is not None:
-        wanted = {"dataset": "synthetic", "dataset_options": {}, "sample_from": "depth", "exclude_sampled": False}
+        wanted = {
+            "dataset": "synthetic",
+            "dataset_options": {},
+            "sample_from": "depth",
+            "exclude_sampled": False,
+        }
         assert isinstance(changed_settings(stored, wanted, FIXED_SETTINGS), list)

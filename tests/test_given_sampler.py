@@ -147,9 +147,27 @@ def completed(monkeypatch):
 
 
 def evaluate(root: Path, out: Path, samplers: str, ks: str) -> int:
-    return main(["evaluate", "--dataset", "marigold-folder", "--path", str(root), "--samplers", samplers,
-                 "--k", ks, "--seeds", "0", "--backend", "nearest", "--no-progress", "--no-plots",
-                 "--out", str(out)])
+    return main(
+        [
+            "evaluate",
+            "--dataset",
+            "marigold-folder",
+            "--path",
+            str(root),
+            "--samplers",
+            samplers,
+            "--k",
+            ks,
+            "--seeds",
+            "0",
+            "--backend",
+            "nearest",
+            "--no-progress",
+            "--no-plots",
+            "--out",
+            str(out),
+        ]
+    )
 
 
 def records(out: Path) -> list[dict]:
@@ -244,19 +262,61 @@ def test_cli_sample_given(tmp_path, capsys):
     np.save(tmp_path / "depth.npy", depth)
     np.save(tmp_path / "given.npy", given)
     base = ["sample", "--depth", str(tmp_path / "depth.npy"), "--intrinsics", "4,4,2,1.5", "--seed", "0"]
-    assert main([*base, "-k", "5", "--sampler", "given", "--given", str(tmp_path / "given.npy"),
-                 "--out", str(tmp_path / "out.npy")]) == 0
+    assert (
+        main(
+            [
+                *base,
+                "-k",
+                "5",
+                "--sampler",
+                "given",
+                "--given",
+                str(tmp_path / "given.npy"),
+                "--out",
+                str(tmp_path / "out.npy"),
+            ]
+        )
+        == 0
+    )
     np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), given)
     # a 16-bit PNG in millimetres
     Image.fromarray((given * 1000).astype(np.uint16)).save(tmp_path / "given.png")
-    assert main([*base, "-k", "3", "--sampler", "given", "--given", str(tmp_path / "given.png"),
-                 "--out", str(tmp_path / "three.npy")]) == 0
+    assert (
+        main(
+            [
+                *base,
+                "-k",
+                "3",
+                "--sampler",
+                "given",
+                "--given",
+                str(tmp_path / "given.png"),
+                "--out",
+                str(tmp_path / "three.npy"),
+            ]
+        )
+        == 0
+    )
     three = np.load(tmp_path / "three.npy")
     assert np.count_nonzero(three) == 3
     np.testing.assert_array_equal(three, np.where(three > 0, given, 0))
     capsys.readouterr()
-    assert main([*base, "-k", "5", "--sampler", "uniform", "--given", str(tmp_path / "given.npy"),
-                 "--out", str(tmp_path / "no1.npy")]) == 2
+    assert (
+        main(
+            [
+                *base,
+                "-k",
+                "5",
+                "--sampler",
+                "uniform",
+                "--given",
+                str(tmp_path / "given.npy"),
+                "--out",
+                str(tmp_path / "no1.npy"),
+            ]
+        )
+        == 2
+    )
     assert main([*base, "-k", "5", "--sampler", "given", "--out", str(tmp_path / "no2.npy")]) == 2
     errors = capsys.readouterr().err.splitlines()
     assert len(errors) == 2 and all(line.startswith("error: ") for line in errors)

@@ -14,13 +14,27 @@ def test_presets():
     crop = Intrinsics.preset("nyu-crop")
     assert (crop.width, crop.height) == (304, 228)
     assert crop.cx == pytest.approx(325.582449 / 2 - 8) and crop.fy == pytest.approx(519.469611 / 2)
-    assert Intrinsics.preset("tum") == Intrinsics.preset("primesense") == Intrinsics(525, 525, 319.5, 239.5, 640, 480)
+    assert (
+        Intrinsics.preset("tum")
+        == Intrinsics.preset("primesense")
+        == Intrinsics(525, 525, 319.5, 239.5, 640, 480)
+    )
     with pytest.raises(UnknownNameError, match="choose one of"):
         Intrinsics.preset("kinect2")
 
 
-@pytest.mark.parametrize("bad", [dict(fx=0), dict(fy=-1), dict(cx=np.nan), dict(cy=np.inf), dict(fx="a"),
-                                 dict(width=0), dict(height=2.5)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(fx=0),
+        dict(fy=-1),
+        dict(cx=np.nan),
+        dict(cy=np.inf),
+        dict(fx="a"),
+        dict(width=0),
+        dict(height=2.5),
+    ],
+)
 def test_validation(bad):
     args = dict(fx=500, fy=500, cx=320, cy=240, width=640, height=480) | bad
     with pytest.raises(IntrinsicsError):
@@ -37,8 +51,11 @@ def test_parse_string_and_files(tmp_path):
     txt.write_text("518.8 0 325.5\n0 519.4 253.7\n0 0 1\n")
     assert Intrinsics.parse(txt) == Intrinsics(518.8, 519.4, 325.5, 253.7)
     o3d = tmp_path / "cam.json"
-    o3d.write_text(json.dumps({"width": 640, "height": 480,
-                               "intrinsic_matrix": [525.0, 0, 0, 0, 526.0, 0, 319.5, 239.5, 1]}))
+    o3d.write_text(
+        json.dumps(
+            {"width": 640, "height": 480, "intrinsic_matrix": [525.0, 0, 0, 0, 526.0, 0, 319.5, 239.5, 1]}
+        )
+    )
     assert Intrinsics.from_file(o3d) == Intrinsics(525, 526, 319.5, 239.5, 640, 480)
     skew = tmp_path / "skew.txt"
     skew.write_text("500 3 320 0 500 240 0 0 1")
@@ -78,8 +95,9 @@ def test_every_pixel_keeps_its_ray_through_resize_scale_and_crop():
     u, v = np.meshgrid(np.arange(0, 160.0), np.arange(0, 90.0))
     # area resizing by sx, sy: the centre of new pixel u covers old coordinate (u + 0.5)/sx − 0.5
     for new, sx, sy in ((k.resized(160, 90), 0.25, 90 / 480), (k.scaled(0.25, 0.5), 0.25, 0.5)):
-        np.testing.assert_allclose(full_ray(new, u, v), full_ray(k, (u + 0.5) / sx - 0.5, (v + 0.5) / sy - 0.5),
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            full_ray(new, u, v), full_ray(k, (u + 0.5) / sx - 0.5, (v + 0.5) / sy - 0.5), rtol=0, atol=1e-12
+        )
     plain = k.scaled(0.25, 0.5, centre_aligned=False)
     np.testing.assert_allclose(full_ray(plain, u, v), full_ray(k, u / 0.25, v / 0.5), rtol=0, atol=1e-12)
     crop = k.cropped(8, 6, 624, 468)

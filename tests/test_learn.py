@@ -52,9 +52,21 @@ TINY_MODEL = ModelConfig(widths=(8, 12, 16), refine=8)
 
 def tiny_config(out, **changes) -> TrainConfig:
     settings = dict(
-        out=str(out), samplers=("uniform", "poisson-disk"), protocols=("gt", "sensor"), k=(20, 60),
-        steps=6, batch=2, size=(48, 40), scenes=4, validation_scenes=2, validate_every=3,
-        checkpoint_every=3, log_every=1, model=TINY_MODEL, progress=False, threads=1,
+        out=str(out),
+        samplers=("uniform", "poisson-disk"),
+        protocols=("gt", "sensor"),
+        k=(20, 60),
+        steps=6,
+        batch=2,
+        size=(48, 40),
+        scenes=4,
+        validation_scenes=2,
+        validate_every=3,
+        checkpoint_every=3,
+        log_every=1,
+        model=TINY_MODEL,
+        progress=False,
+        threads=1,
     )
     settings.update(changes)
     return TrainConfig(**settings)
@@ -135,7 +147,11 @@ def test_predict_pads_and_cuts_back_without_shifting():
     sparse.flat[rng.choice(h * w, 25, replace=False)] = rng.uniform(1, 3, 25)
     rgb = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
     padded_rgb, padded_sparse = pad_frame(rgb, sparse, 8)
-    assert padded_sparse.shape == (32, 40) and (padded_sparse[h:] == 0).all() and (padded_sparse[:, w:] == 0).all()
+    assert (
+        padded_sparse.shape == (32, 40)
+        and (padded_sparse[h:] == 0).all()
+        and (padded_sparse[:, w:] == 0).all()
+    )
     assert (padded_rgb[h:, :w] == rgb[-1]).all()
     dense = predict(DepthCompletionNet(TINY_MODEL).eval(), rgb, sparse)
     assert dense.shape == (h, w) and dense.dtype == np.float32
@@ -213,8 +229,19 @@ def test_bad_checkpoint_on_the_command_line(tmp_path, capsys):
     bad = tmp_path / "bad.safetensors"
     bad.write_bytes(b"not a checkpoint")
     out = tmp_path / "dense.npy"
-    code = main(["complete", "--rgb", str(rgb), "--sparse", str(sparse), "--backend",
-                 f"learned:checkpoint={bad}", "--out", str(out)])
+    code = main(
+        [
+            "complete",
+            "--rgb",
+            str(rgb),
+            "--sparse",
+            str(sparse),
+            "--backend",
+            f"learned:checkpoint={bad}",
+            "--out",
+            str(out),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and "bad.safetensors" in err
     assert not out.exists()
@@ -229,7 +256,13 @@ def test_backend_errors_are_those_of_every_backend(tmp_path):
         backend.complete(rgb, np.zeros((20, 24), np.float32))
     with pytest.raises(ShapeMismatchError):
         backend.complete(rgb, np.ones((21, 24), np.float32))
-    with pytest.raises(ConfigError, match=r"^unknown option steps for backend .learned.; options are checkpoint, device, threads, downscale$"):
+    with pytest.raises(
+        ConfigError,
+        match=(
+            r"^unknown option steps for backend .learned.; "
+            r"options are checkpoint, device, threads, downscale$"
+        ),
+    ):
         get_backend(f"learned:checkpoint={path},steps=3")
     if not torch.cuda.is_available():
         with pytest.raises(ModelUnavailableError, match="CUDA"):
@@ -342,7 +375,9 @@ def test_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tmp_path):
     assert json.loads((tmp_path / "cut" / "run.json").read_text())["status"] == "interrupted"
     resumed = train(tiny_config(tmp_path / "cut"))
     assert resumed.resumed_from == 2 and resumed.steps == 6
-    (model_a, optim_a), (model_b, optim_b) = (_model_tensors(tmp_path / d / "last.safetensors") for d in ("whole", "cut"))
+    (model_a, optim_a), (model_b, optim_b) = (
+        _model_tensors(tmp_path / d / "last.safetensors") for d in ("whole", "cut")
+    )
     assert set(optim_a) == set(optim_b) and optim_a
     for name in model_a:
         assert torch.equal(model_a[name], model_b[name]), name
@@ -366,15 +401,32 @@ def test_training_depends_on_the_seed(tmp_path):
 def test_resume_refuses_other_settings(tmp_path):
     train(tiny_config(tmp_path / "run", steps=1, validate_every=1, checkpoint_every=1))
     with pytest.raises(ConfigError, match="other settings.*samplers"):
-        train(tiny_config(tmp_path / "run", steps=1, validate_every=1, checkpoint_every=1, samplers=("uniform",)))
+        train(
+            tiny_config(
+                tmp_path / "run", steps=1, validate_every=1, checkpoint_every=1, samplers=("uniform",)
+            )
+        )
 
 
 def test_tiny_model_overfits_a_few_frames_far_below_linear(tmp_path):
     # four fixed scenes, fresh sparse points every epoch: the loop must learn the scenes from
     # their images (measured: 0.54 of linear's MAE; an untrained model is the nearest fill, ≈ 1.05)
-    config = tiny_config(tmp_path / "fit", samplers=("uniform",), protocols=("gt",), scenes=4, batch=4,
-                         steps=200, validate_every=200, checkpoint_every=200, log_every=50, augment=False,
-                         learning_rate=1e-2, size=(48, 40), k=(30, 30), model=ModelConfig((8, 16), refine=8))
+    config = tiny_config(
+        tmp_path / "fit",
+        samplers=("uniform",),
+        protocols=("gt",),
+        scenes=4,
+        batch=4,
+        steps=200,
+        validate_every=200,
+        checkpoint_every=200,
+        log_every=50,
+        augment=False,
+        learning_rate=1e-2,
+        size=(48, 40),
+        k=(30, 30),
+        model=ModelConfig((8, 16), refine=8),
+    )
     result = train(config)
     model, _ = load_model(result.out_dir / "last.safetensors")
     frames = SceneCache(tmp_path / "fit" / "cache", 1, 48, 40).frames(4, "gt")
@@ -432,7 +484,10 @@ def test_train_cli_rejects_bad_input_and_writes_nothing(tmp_path, capsys, args, 
 def test_train_cli_needs_one_training_length(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["train", "--out", str(tmp_path / "a")])
-    assert info.value.code == 2 and "one of the arguments --steps --minutes is required" in capsys.readouterr().err
+    assert (
+        info.value.code == 2
+        and "one of the arguments --steps --minutes is required" in capsys.readouterr().err
+    )
     with pytest.raises(SystemExit) as info:
         main(["train", "--out", str(tmp_path / "a"), "--steps", "2", "--minutes", "1"])
     assert info.value.code == 2 and "not allowed with" in capsys.readouterr().err
@@ -443,9 +498,32 @@ def test_train_cli_runs_resumes_and_stops_on_ctrl_c(tmp_path, capsys, monkeypatc
     from geosparse.learn import training as train_module
 
     out = tmp_path / "run"
-    command = ["train", "--out", str(out), "--steps", "4", "--batch", "2", "--size", "48x40", "--k", "20-40",
-               "--scenes", "4", "--validation-scenes", "2", "--validate-every", "2", "--checkpoint-every", "2",
-               "--widths", "8,12,16", "--threads", "1", "--no-progress"]
+    command = [
+        "train",
+        "--out",
+        str(out),
+        "--steps",
+        "4",
+        "--batch",
+        "2",
+        "--size",
+        "48x40",
+        "--k",
+        "20-40",
+        "--scenes",
+        "4",
+        "--validation-scenes",
+        "2",
+        "--validate-every",
+        "2",
+        "--checkpoint-every",
+        "2",
+        "--widths",
+        "8,12,16",
+        "--threads",
+        "1",
+        "--no-progress",
+    ]
     original, calls = train_module.masked_l1, []
 
     def interrupting_loss(*args):

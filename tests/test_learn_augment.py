@@ -19,7 +19,9 @@ from geosparse.learn.augment import (  # noqa: E402
 def image(seed: int = 0, height: int = 40, width: int = 56) -> torch.Tensor:
     rng = np.random.default_rng(seed)
     smooth = np.linspace(0.2, 0.8, width, dtype=np.float32)[None, None, :].repeat(height, 1).repeat(3, 0)
-    return torch.from_numpy(np.clip(smooth + 0.1 * rng.standard_normal((3, height, width)), 0, 1).astype(np.float32))
+    return torch.from_numpy(
+        np.clip(smooth + 0.1 * rng.standard_normal((3, height, width)), 0, 1).astype(np.float32)
+    )
 
 
 def test_photometric_is_reproducible_in_range_and_varies():

@@ -63,8 +63,18 @@ def quiet_predict(*args, **kwargs):
 
 
 # ----------------------------------------------------------------------------- working scale
-@pytest.mark.parametrize("size, factor", [((120, 160), 1), ((228, 304), 1), ((240, 320), 1), ((480, 640), 2),
-                                          ((720, 1280), 3), ((960, 1280), 4), ((60, 80), 1)])
+@pytest.mark.parametrize(
+    "size, factor",
+    [
+        ((120, 160), 1),
+        ((228, 304), 1),
+        ((240, 320), 1),
+        ((480, 640), 2),
+        ((720, 1280), 3),
+        ((960, 1280), 4),
+        ((60, 80), 1),
+    ],
+)
 def test_working_downscale_brings_frames_nearest_to_the_training_scale(size, factor):
     assert working_downscale(*size) == factor
 
@@ -77,9 +87,9 @@ def test_downscale_frame_matches_a_block_loop():
     padded = np.pad(rgb, ((0, 1), (0, 2), (0, 0)), mode="edge").astype(np.float64)
     for r in range(8):
         for c in range(11):
-            block = padded[3 * r:3 * r + 3, 3 * c:3 * c + 3].reshape(-1, 3)
+            block = padded[3 * r : 3 * r + 3, 3 * c : 3 * c + 3].reshape(-1, 3)
             np.testing.assert_array_equal(small_rgb[r, c], np.rint(block.mean(0)).astype(np.uint8))
-            values = sparse[3 * r:3 * r + 3, 3 * c:3 * c + 3]
+            values = sparse[3 * r : 3 * r + 3, 3 * c : 3 * c + 3]
             values = values[values > 0]
             expected = values.mean() if values.size else 0.0
             assert small_sparse[r, c] == pytest.approx(expected, rel=1e-6)
@@ -109,7 +119,7 @@ def test_hostile_sparse_values_never_leave_the_stated_bound(case, size, monkeypa
         sparse[sparse > 0] = 1.7
     elif case == "0.05 m and 80 m":
         values = sparse[sparse > 0]
-        values[: values.size // 2], values[values.size // 2:] = 0.05, 80.0
+        values[: values.size // 2], values[values.size // 2 :] = 0.05, 80.0
         sparse[sparse > 0] = values
     model = wild_model()
     result = quiet_predict(model, rgb, sparse)
@@ -149,7 +159,9 @@ def test_intervals_are_the_laplace_quantiles_of_the_predicted_scale():
     np.testing.assert_allclose(result.half_width_68, result.depth * math.sinh(LAPLACE_68 * b), rtol=1e-5)
     np.testing.assert_allclose(result.half_width_95, result.depth * math.sinh(LAPLACE_95 * b), rtol=1e-5)
     # the Laplace quantiles themselves: P(|e| <= t) = 1 - exp(-t / b)
-    assert 1 - math.exp(-LAPLACE_68) == pytest.approx(0.68) and 1 - math.exp(-LAPLACE_95) == pytest.approx(0.95)
+    assert 1 - math.exp(-LAPLACE_68) == pytest.approx(0.68) and 1 - math.exp(-LAPLACE_95) == pytest.approx(
+        0.95
+    )
 
 
 def test_model_without_uncertainty_gives_no_intervals(tmp_path):
@@ -171,11 +183,19 @@ def test_laplace_nll_matches_its_formula():
 
 
 # ----------------------------------------------------------------------------- warnings
-@pytest.mark.parametrize("height, width, points, warns", [
-    (96, 96, 50, False), (95, 200, 50, True), (480, 2000, 300, False), (480, 2001, 300, True),
-    (480, 640, 2000, False), (480, 640, 2001, True),
-    (150, 200, 1500, False), (150, 200, 1501, True),  # 5 % of the 30 000 working pixels
-])
+@pytest.mark.parametrize(
+    "height, width, points, warns",
+    [
+        (96, 96, 50, False),
+        (95, 200, 50, True),
+        (480, 2000, 300, False),
+        (480, 2001, 300, True),
+        (480, 640, 2000, False),
+        (480, 640, 2001, True),
+        (150, 200, 1500, False),
+        (150, 200, 1501, True),  # 5 % of the 30 000 working pixels
+    ],
+)
 def test_warnings_fire_exactly_where_stated(height, width, points, warns):
     messages = input_warnings(height, width, points, working_downscale(height, width))
     assert bool(messages) == warns, messages
@@ -230,9 +250,23 @@ def test_complete_writes_the_uncertainty_and_a_four_panel_preview(tmp_path, caps
 
     rgb, sparse = _cli_frame(tmp_path)
     path = save_checkpoint(tmp_path / "m.safetensors", wild_model(gain=0.05))
-    code = main(["complete", "--rgb", str(tmp_path / "rgb.png"), "--sparse", str(tmp_path / "sparse.npy"),
-                 "--backend", f"learned:checkpoint={path}", "--out", str(tmp_path / "dense.npy"),
-                 "--uncertainty-out", str(tmp_path / "sigma.npy"), "--preview", str(tmp_path / "p.png")])
+    code = main(
+        [
+            "complete",
+            "--rgb",
+            str(tmp_path / "rgb.png"),
+            "--sparse",
+            str(tmp_path / "sparse.npy"),
+            "--backend",
+            f"learned:checkpoint={path}",
+            "--out",
+            str(tmp_path / "dense.npy"),
+            "--uncertainty-out",
+            str(tmp_path / "sigma.npy"),
+            "--preview",
+            str(tmp_path / "p.png"),
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     expected = quiet_predict(wild_model(gain=0.05), rgb, sparse)
     np.testing.assert_allclose(np.load(tmp_path / "sigma.npy"), expected.half_width_68, rtol=1e-5)
@@ -245,9 +279,21 @@ def test_complete_refuses_uncertainty_from_a_backend_without_it_and_writes_nothi
     from geosparse.cli import main
 
     _cli_frame(tmp_path)
-    code = main(["complete", "--rgb", str(tmp_path / "rgb.png"), "--sparse", str(tmp_path / "sparse.npy"),
-                 "--backend", "linear", "--out", str(tmp_path / "dense.npy"),
-                 "--uncertainty-out", str(tmp_path / "sigma.npy")])
+    code = main(
+        [
+            "complete",
+            "--rgb",
+            str(tmp_path / "rgb.png"),
+            "--sparse",
+            str(tmp_path / "sparse.npy"),
+            "--backend",
+            "linear",
+            "--out",
+            str(tmp_path / "dense.npy"),
+            "--uncertainty-out",
+            str(tmp_path / "sigma.npy"),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("error:") and "predicts no uncertainty" in err[0]
     assert not (tmp_path / "dense.npy").exists() and not (tmp_path / "sigma.npy").exists()
@@ -273,7 +319,9 @@ def test_an_untrained_model_is_its_prefill_and_round_trips(tmp_path, prefill):
 
     model = DepthCompletionNet(ModelConfig(widths=(8, 12, 16), refine=8, prefill=prefill)).eval()
     loaded, metadata = load_model(save_checkpoint(tmp_path / "m.safetensors", model))
-    assert loaded.config.prefill == prefill and f"log({prefill} prefill / s)" in metadata["inputs"]["channels"]
+    assert (
+        loaded.config.prefill == prefill and f"log({prefill} prefill / s)" in metadata["inputs"]["channels"]
+    )
     rgb, sparse = frame(11, 96, 128, 60)
     expected = (linear_fill if prefill == "linear" else nearest_fill)(sparse)
     np.testing.assert_allclose(quiet_predict(loaded, rgb, sparse).depth, expected, rtol=1e-5)
@@ -316,7 +364,9 @@ def test_interval_quantiles_are_those_of_the_normalised_validation_error():
         ratios.append(np.abs(np.log(gt[valid]) - np.log(inputs["prefill"][0].numpy()[valid])) / b)
     quantiles = interval_quantiles(model, batches, torch.device("cpu"))
     expected = np.quantile(np.concatenate(ratios), [0.68, 0.95])
-    assert quantiles["68"] == pytest.approx(expected[0], rel=1e-4) and quantiles["95"] == pytest.approx(expected[1], rel=1e-4)
+    assert quantiles["68"] == pytest.approx(expected[0], rel=1e-4) and quantiles["95"] == pytest.approx(
+        expected[1], rel=1e-4
+    )
     assert quantiles["pixels"] == sum(r.size for r in ratios)
 
 

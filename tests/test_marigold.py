@@ -130,8 +130,11 @@ def test_affine_to_metric_matches_the_formula_and_its_gradient():
     np.testing.assert_allclose(t.grad.item(), 2 * -0.7 * c_min * 3, rtol=1e-6)
     ones = torch.ones(1)
     # At the initial s = t = 1 the prediction range [0, 1] maps onto the sparse range.
-    np.testing.assert_allclose(affine_to_metric(torch.tensor([0.0, 1.0]), ones, ones, c_min, c_max).numpy(),
-                               [c_min, c_max], rtol=1e-6)
+    np.testing.assert_allclose(
+        affine_to_metric(torch.tensor([0.0, 1.0]), ones, ones, c_min, c_max).numpy(),
+        [c_min, c_max],
+        rtol=1e-6,
+    )
 
 
 def test_without_guidance_it_is_plain_marigold_mapped_to_the_sparse_range(pipe):
@@ -140,8 +143,14 @@ def test_without_guidance_it_is_plain_marigold_mapped_to_the_sparse_range(pipe):
     rgb, depth, order = _scene()
     sparse = _sparse(depth, order, 25)
     ours = _backend(pipe, steps=4, guidance=False, seed=11).complete(rgb, sparse)
-    plain = pipe(rgb, num_inference_steps=4, ensemble_size=1, processing_resolution=0,
-                 generator=torch.Generator("cpu").manual_seed(11), output_type="np").prediction[0, :, :, 0]
+    plain = pipe(
+        rgb,
+        num_inference_steps=4,
+        ensemble_size=1,
+        processing_resolution=0,
+        generator=torch.Generator("cpu").manual_seed(11),
+        output_type="np",
+    ).prediction[0, :, :, 0]
     c_min, c_max = sparse[sparse > 0].min(), sparse.max()
     np.testing.assert_allclose(ours, c_min + (c_max - c_min) * plain, atol=1e-4)
 
@@ -180,8 +189,12 @@ def test_predicted_noise_matches_the_v_prediction_formula(pipe):
     x_t, v = torch.randn(2, 1, 4, 4, 6, generator=generator)
     clean = scheduler.step(v, t, x_t).pred_original_sample
     alpha_bar = scheduler.alphas_cumprod[t]
-    torch.testing.assert_close(predicted_noise(x_t, clean, alpha_bar),
-                               alpha_bar.sqrt() * v + (1 - alpha_bar).sqrt() * x_t, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(
+        predicted_noise(x_t, clean, alpha_bar),
+        alpha_bar.sqrt() * v + (1 - alpha_bar).sqrt() * x_t,
+        rtol=1e-4,
+        atol=1e-5,
+    )
 
 
 def test_ensemble_is_the_per_pixel_lower_median_of_its_runs(pipe):
@@ -190,8 +203,9 @@ def test_ensemble_is_the_per_pixel_lower_median_of_its_runs(pipe):
     rgb, depth, order = _scene()
     sparse = _sparse(depth, order, 20)
     backend = _backend(pipe, ensemble=4)
-    runs = guided_runs(pipe, rgb, sparse, backend.settings, seed=7,
-                       device=backend.device, dtype=backend.dtype)
+    runs = guided_runs(
+        pipe, rgb, sparse, backend.settings, seed=7, device=backend.device, dtype=backend.dtype
+    )
     assert len(runs) == 4
     assert min(np.abs(runs[i] - runs[j]).max() for i in range(4) for j in range(i)) > 1e-3
     # Of 4 values the second smallest (torch.median's choice), not the mean of the middle pair.
@@ -199,7 +213,9 @@ def test_ensemble_is_the_per_pixel_lower_median_of_its_runs(pipe):
 
 
 def _reference_guided_trajectory(pipe, rgb, sparse, *, seed, steps, lr_latent, lr_affine):
-    """Marigold-DC's guided DDIM steps written out from docs/method.md, Marigold-DC, in float64; (latent, s, t) after each.
+    """Marigold-DC's guided DDIM steps written out from docs/method.md, Marigold-DC, in float64.
+
+    Returns (latent, s, t) after each step.
 
     Deliberately slow and independent of the backend: it uses the pipeline's networks (cast to
     float64) and nothing else from diffusers or geosparse — its own noise schedule, x̂0 and ε̂
@@ -274,11 +290,19 @@ def test_guided_steps_match_an_independent_reference_of_the_published_equations(
     sparse = _sparse(depth, rng.permutation(h * w), 20)
     backend = _backend(pipe, steps=5, seed=7)
     settings, cpu = backend.settings, torch.device("cpu")
-    inputs, noise = guidance.prepare_inputs(pipe, rgb, sparse, settings, device=cpu, dtype=torch.float32,
-                                            generator=guidance.noise_generator(7, cpu))
+    inputs, noise = guidance.prepare_inputs(
+        pipe,
+        rgb,
+        sparse,
+        settings,
+        device=cpu,
+        dtype=torch.float32,
+        generator=guidance.noise_generator(7, cpu),
+    )
     state = guidance.start_run(noise[:1], settings, torch.float32)
-    reference = _reference_guided_trajectory(pipe, rgb, sparse, seed=7, steps=5,
-                                             lr_latent=0.05, lr_affine=0.005)
+    reference = _reference_guided_trajectory(
+        pipe, rgb, sparse, seed=7, steps=5, lr_latent=0.05, lr_affine=0.005
+    )
     pipe.scheduler.set_timesteps(5)
     for t, (latent, scale, shift) in zip(pipe.scheduler.timesteps, reference, strict=True):
         guidance.guided_step(pipe, inputs, state, t, settings, torch.float32)
@@ -288,8 +312,9 @@ def test_guided_steps_match_an_independent_reference_of_the_published_equations(
         np.testing.assert_allclose(state.shift.item(), shift.item(), rtol=0, atol=1e-6)
     assert abs(state.scale.item() - 1) > 0.005 and abs(state.shift.item() - 1) > 0.005  # s, t did move
     # The backend's completion is these steps and the decoding of their last latent.
-    np.testing.assert_array_equal(backend.complete(rgb, sparse),
-                                  guidance.final_depth(pipe, inputs, state, torch.float32))
+    np.testing.assert_array_equal(
+        backend.complete(rgb, sparse), guidance.final_depth(pipe, inputs, state, torch.float32)
+    )
 
 
 def test_initial_noise_comes_from_a_generator_on_the_device_seeded_with_the_seed(pipe, monkeypatch):
@@ -387,8 +412,9 @@ def test_ensemble_median_is_torch_median_the_lower_middle_value(count):
 def test_loads_a_local_checkpoint_directory_with_an_embedding_file(pipe, embedding_checkpoint_dir):
     rgb, depth, order = _scene()
     sparse = _sparse(depth, order, 20)
-    loaded = get_backend(f"marigold-dc:checkpoint={embedding_checkpoint_dir},"
-                         "steps=3,processing_resolution=0,device=cpu,seed=7")
+    loaded = get_backend(
+        f"marigold-dc:checkpoint={embedding_checkpoint_dir},steps=3,processing_resolution=0,device=cpu,seed=7"
+    )
     np.testing.assert_allclose(loaded.complete(rgb, sparse), _backend(pipe).complete(rgb, sparse), atol=1e-5)
 
 
@@ -414,14 +440,19 @@ def test_tiny_vae_replaces_the_vae(pipe, embedding_checkpoint_dir, tmp_path):
     with torch.random.fork_rng():
         torch.manual_seed(1)
         tiny = diffusers.AutoencoderTiny(
-            encoder_block_out_channels=(8, 8, 8, 8), decoder_block_out_channels=(8, 8, 8, 8),
-            num_encoder_blocks=(1, 1, 1, 1), num_decoder_blocks=(1, 1, 1, 1), latent_channels=4,
+            encoder_block_out_channels=(8, 8, 8, 8),
+            decoder_block_out_channels=(8, 8, 8, 8),
+            num_encoder_blocks=(1, 1, 1, 1),
+            num_decoder_blocks=(1, 1, 1, 1),
+            latent_channels=4,
         )
     tiny.save_pretrained(tmp_path / "taesd")
     rgb, depth, order = _scene()
     sparse = _sparse(depth, order, 20)
-    backend = get_backend(f"marigold-dc:checkpoint={embedding_checkpoint_dir},tiny_vae={tmp_path / 'taesd'},"
-                          "steps=3,processing_resolution=0,device=cpu,seed=7")
+    backend = get_backend(
+        f"marigold-dc:checkpoint={embedding_checkpoint_dir},tiny_vae={tmp_path / 'taesd'},"
+        "steps=3,processing_resolution=0,device=cpu,seed=7"
+    )
     assert type(backend.pipeline.vae).__name__ == "AutoencoderTiny"
     dense = backend.complete(rgb, sparse)
     assert dense.shape == (H, W) and np.isfinite(dense).all()
@@ -461,8 +492,9 @@ def test_hub_checkpoint_not_in_the_cache_fails_at_once_offline(tmp_path, monkeyp
     assert "prs-eth/marigold-depth-v1-0" in message and "hf download prs-eth/marigold-depth-v1-0" in message
 
 
-def test_directory_that_is_not_a_complete_marigold_checkpoint(tmp_path, embedding_checkpoint_dir,
-                                                               text_pipe_and_dir):
+def test_directory_that_is_not_a_complete_marigold_checkpoint(
+    tmp_path, embedding_checkpoint_dir, text_pipe_and_dir
+):
     from geosparse.completion.marigold import ModelUnavailableError
 
     with pytest.raises(ModelUnavailableError, match="model_index.json"):
@@ -489,20 +521,29 @@ def test_missing_packages_are_reported_by_the_backend_only(monkeypatch):
 
 
 def test_geosparse_imports_and_lists_backends_without_torch():
-    code = ("import sys; sys.modules['torch'] = None; sys.modules['diffusers'] = None\n"
-            "import geosparse; from geosparse.completion import available_backends\n"
-            "print(','.join(available_backends()))")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                            env=_env())
+    code = (
+        "import sys; sys.modules['torch'] = None; sys.modules['diffusers'] = None\n"
+        "import geosparse; from geosparse.completion import available_backends\n"
+        "print(','.join(available_backends()))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=_env()
+    )
     assert result.returncode == 0, result.stderr
     assert "marigold-dc" in result.stdout.split(",") and "nearest" in result.stdout
 
 
 def test_options_are_checked():
     pytest.importorskip("diffusers")
-    for spec in ("marigold-dc:steps=0", "marigold-dc:ensemble=2.5", "marigold-dc:dtype=int8",
-                 "marigold-dc:latent_dtype=int8", "marigold-dc:dtype=none", "marigold-dc:lr_latent=-1",
-                 "marigold-dc:colour=red"):
+    for spec in (
+        "marigold-dc:steps=0",
+        "marigold-dc:ensemble=2.5",
+        "marigold-dc:dtype=int8",
+        "marigold-dc:latent_dtype=int8",
+        "marigold-dc:dtype=none",
+        "marigold-dc:lr_latent=-1",
+        "marigold-dc:colour=red",
+    ):
         with pytest.raises(ConfigError):
             get_backend(spec)
 
@@ -513,7 +554,9 @@ def test_without_cuda_it_warns_and_uses_the_reduced_defaults(pipe):
         pytest.skip("CUDA is available; the CPU fallback does not apply")
     from geosparse.completion.marigold import CPUFallbackWarning
 
-    with pytest.warns(CPUFallbackWarning, match="in float32 with steps=10 and processing_resolution=512") as caught:
+    with pytest.warns(
+        CPUFallbackWarning, match="in float32 with steps=10 and processing_resolution=512"
+    ) as caught:
         reduced = _backend(pipe, steps=None, processing_resolution=None, device="auto")
     assert (reduced.settings.steps, reduced.settings.processing_resolution) == (10, 512)
     assert "ensemble" not in str(caught[0].message)
@@ -538,10 +581,24 @@ def _write_inputs(tmp_path):
 def test_cli_complete_writes_dense_depth_and_preview(tmp_path, embedding_checkpoint_dir, pipe, capsys):
     rgb_path, sparse_path = _write_inputs(tmp_path)
     out, preview = tmp_path / "dense.npy", tmp_path / "dense.png"
-    spec = (f"marigold-dc:checkpoint={embedding_checkpoint_dir},"
-            "steps=3,processing_resolution=0,device=cpu,seed=7")
-    code = main(["complete", "--rgb", str(rgb_path), "--sparse", str(sparse_path), "--backend", spec,
-                 "--out", str(out), "--preview", str(preview)])
+    spec = (
+        f"marigold-dc:checkpoint={embedding_checkpoint_dir},steps=3,processing_resolution=0,device=cpu,seed=7"
+    )
+    code = main(
+        [
+            "complete",
+            "--rgb",
+            str(rgb_path),
+            "--sparse",
+            str(sparse_path),
+            "--backend",
+            spec,
+            "--out",
+            str(out),
+            "--preview",
+            str(preview),
+        ]
+    )
     assert code == 0
     dense = np.load(out)
     rgb, _, _ = _scene()
@@ -553,8 +610,22 @@ def test_cli_complete_writes_dense_depth_and_preview(tmp_path, embedding_checkpo
 def test_cli_complete_works_with_another_backend(tmp_path):
     rgb_path, sparse_path = _write_inputs(tmp_path)
     out = tmp_path / "dense.npy"
-    assert main(["complete", "--rgb", str(rgb_path), "--sparse", str(sparse_path), "--backend", "nearest",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "complete",
+                "--rgb",
+                str(rgb_path),
+                "--sparse",
+                str(sparse_path),
+                "--backend",
+                "nearest",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     sparse = np.load(sparse_path)
     dense = np.load(out)
     assert dense.shape == (H, W) and (dense[sparse > 0] == sparse[sparse > 0]).all()
@@ -565,9 +636,21 @@ def test_cli_missing_checkpoint_is_one_error_line_and_writes_nothing(tmp_path, m
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     rgb_path, sparse_path = _write_inputs(tmp_path)
     out, preview = tmp_path / "dense.npy", tmp_path / "dense.png"
-    code = main(["complete", "--rgb", str(rgb_path), "--sparse", str(sparse_path),
-                 "--backend", f"marigold-dc:checkpoint={tmp_path / 'absent'}",
-                 "--out", str(out), "--preview", str(preview)])
+    code = main(
+        [
+            "complete",
+            "--rgb",
+            str(rgb_path),
+            "--sparse",
+            str(sparse_path),
+            "--backend",
+            f"marigold-dc:checkpoint={tmp_path / 'absent'}",
+            "--out",
+            str(out),
+            "--preview",
+            str(preview),
+        ]
+    )
     assert code == 2  # main() returned: no exception, hence no traceback
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()

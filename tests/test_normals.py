@@ -69,8 +69,16 @@ def angle_between(a, b):
     return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.abs((a * b).sum(-1)))
 
 
-@pytest.mark.parametrize("mode", [dict(window=5), dict(window=3), dict(window=7, min_points=9),
-                                  dict(radius=0.12), dict(radius=0.2, min_points=8)])
+@pytest.mark.parametrize(
+    "mode",
+    [
+        dict(window=5),
+        dict(window=3),
+        dict(window=7, min_points=9),
+        dict(radius=0.12),
+        dict(radius=0.2, min_points=8),
+    ],
+)
 def test_matches_slow_reference(mode):
     rng = np.random.default_rng(7)
     intr = small_intrinsics(36, 28, f=40.0)
@@ -104,7 +112,9 @@ def test_properties_on_random_maps(seed, window, holes):
     assert not got.normals[~ok].any()
 
 
-@pytest.mark.parametrize("normal", [(0.0, 0.0, -1.0), (0.5, -0.2, -0.8), (-0.7, 0.1, -0.6), (0.1, 0.75, -0.6)])
+@pytest.mark.parametrize(
+    "normal", [(0.0, 0.0, -1.0), (0.5, -0.2, -0.8), (-0.7, 0.1, -0.6), (0.1, 0.75, -0.6)]
+)
 @pytest.mark.parametrize("radius", [None, 0.15])
 def test_tilted_planes(normal, radius):
     intr = small_intrinsics(96, 72, f=90.0)
@@ -193,8 +203,17 @@ def test_collinear_points_get_no_normal(intr_small):
 
 def test_bad_options_and_inputs(intr_small):
     depth = np.full((48, 64), 2.0, np.float32)
-    for bad in (dict(window=4), dict(window=1), dict(window=5.5), dict(radius=-1.0), dict(radius=0.0),
-                dict(radius=float("nan")), dict(radius=float("inf")), dict(min_points=2), dict(min_points=4.5)):
+    for bad in (
+        dict(window=4),
+        dict(window=1),
+        dict(window=5.5),
+        dict(radius=-1.0),
+        dict(radius=0.0),
+        dict(radius=float("nan")),
+        dict(radius=float("inf")),
+        dict(min_points=2),
+        dict(min_points=4.5),
+    ):
         with pytest.raises(ConfigError):
             gs.estimate_normals(depth, intr_small, **bad)
     with pytest.raises(InvalidDepthError):
@@ -209,8 +228,17 @@ def invariants_of(c):
     return np.trace(c), 0.5 * (np.trace(c) ** 2 - np.trace(c @ c)), np.linalg.det(c)
 
 
-@pytest.mark.parametrize("eigenvalues", [(1.0, 1.0, 1.0), (0.0, 1.0, 2.0), (1.0, 1.0, 2.0), (1e-6, 0.3, 0.3),
-                                         (0.2, 0.5, 0.9), (1e-12, 1e-3, 1.0)])
+@pytest.mark.parametrize(
+    "eigenvalues",
+    [
+        (1.0, 1.0, 1.0),
+        (0.0, 1.0, 2.0),
+        (1.0, 1.0, 2.0),
+        (1e-6, 0.3, 0.3),
+        (0.2, 0.5, 0.9),
+        (1e-12, 1e-3, 1.0),
+    ],
+)
 def test_smallest_eigenvalue_of_special_and_rotated_matrices(eigenvalues):
     # repeated and zero eigenvalues are where the cubic's solvers need their guards: the
     # kernel's float32 Halley steps with a float64 Newton polish (the trigonometric root

@@ -52,7 +52,9 @@ def test_window_kernel_matches_reference(window, shape):
     h, w = shape
     rng = np.random.default_rng(window * 1000 + w)
     intr = small_intrinsics(w, h, f=40.0)
-    got, ref_ok = check_against_reference(random_depth(rng, h, w, 0.25), intr, window=window, min_points=window)
+    got, ref_ok = check_against_reference(
+        random_depth(rng, h, w, 0.25), intr, window=window, min_points=window
+    )
     assert ref_ok.sum() > 0.3 * h * w
 
 

@@ -29,8 +29,16 @@ class Extra(TypedDict, total=False):
     label: str | None
 
 
-def declared(request, rng, *, mode: Literal["fast", "exact"] = "fast", size: Annotated[int, Range(3), ODD] = 5,
-             share: Annotated[float, Range(0, 1)] = 0.5, flag: bool = False, **extra: Unpack[Extra]):
+def declared(
+    request,
+    rng,
+    *,
+    mode: Literal["fast", "exact"] = "fast",
+    size: Annotated[int, Range(3), ODD] = 5,
+    share: Annotated[float, Range(0, 1)] = 0.5,
+    flag: bool = False,
+    **extra: Unpack[Extra],
+):
     """A sampler-like declaration."""
 
 
@@ -42,41 +50,50 @@ def test_spec_lists_the_declared_options_in_order():
 
 
 def test_unknown_option_names_the_known_ones():
-    with pytest.raises(ConfigError, match=r"^unknown option sise for sampler 'demo'; options are mode, size, "
-                                          r"share, flag, scale, label$"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^unknown option sise for sampler 'demo'; options are mode, size, "
+        r"share, flag, scale, label$",
+    ):
         SPEC.check({"sise": 5})
     with pytest.raises(ConfigError, match="takes no options"):
         OptionSpec.of(lambda request, rng: None, "sampler 'bare'", skip=2).check({"beta": 2})
 
 
-@pytest.mark.parametrize(("options", "expected"), [
-    ({"size": np.int64(7)}, {"size": 7}),
-    ({"share": 1}, {"share": 1.0}),
-    ({"share": np.float32(0.25)}, {"share": 0.25}),
-    ({"mode": " EXACT "}, {"mode": "exact"}),
-    ({"flag": np.bool_(True)}, {"flag": True}),
-    ({"scale": 2, "label": None}, {"scale": 2.0, "label": None}),
-])
+@pytest.mark.parametrize(
+    ("options", "expected"),
+    [
+        ({"size": np.int64(7)}, {"size": 7}),
+        ({"share": 1}, {"share": 1.0}),
+        ({"share": np.float32(0.25)}, {"share": 0.25}),
+        ({"mode": " EXACT "}, {"mode": "exact"}),
+        ({"flag": np.bool_(True)}, {"flag": True}),
+        ({"scale": 2, "label": None}, {"scale": 2.0, "label": None}),
+    ],
+)
 def test_values_are_converted(options, expected):
     checked = SPEC.check(options)
     assert checked == expected
     assert all(type(checked[k]) is type(expected[k]) for k in expected)
 
 
-@pytest.mark.parametrize(("options", "message"), [
-    ({"size": True}, "size of sampler 'demo' must be an odd integer >= 3, got True"),
-    ({"size": 4}, "odd integer >= 3"),
-    ({"size": 1}, "odd integer >= 3"),
-    ({"size": 5.0}, "odd integer"),
-    ({"share": True}, "share of sampler 'demo' must be a finite number in [0, 1], got True"),
-    ({"share": 1.5}, "in [0, 1]"),
-    ({"share": float("nan")}, "finite number"),
-    ({"scale": 0}, "> 0"),
-    ({"scale": "big"}, "finite number > 0"),
-    ({"mode": "slow"}, "one of 'fast', 'exact'"),
-    ({"flag": 1}, "true or false"),
-    ({"label": 3}, "a string or none"),
-])
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"size": True}, "size of sampler 'demo' must be an odd integer >= 3, got True"),
+        ({"size": 4}, "odd integer >= 3"),
+        ({"size": 1}, "odd integer >= 3"),
+        ({"size": 5.0}, "odd integer"),
+        ({"share": True}, "share of sampler 'demo' must be a finite number in [0, 1], got True"),
+        ({"share": 1.5}, "in [0, 1]"),
+        ({"share": float("nan")}, "finite number"),
+        ({"scale": 0}, "> 0"),
+        ({"scale": "big"}, "finite number > 0"),
+        ({"mode": "slow"}, "one of 'fast', 'exact'"),
+        ({"flag": 1}, "true or false"),
+        ({"label": 3}, "a string or none"),
+    ],
+)
 def test_bad_values_say_what_is_expected(options, message):
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
         SPEC.check(options)
@@ -127,9 +144,12 @@ def test_number_check():
 def test_sampler_and_backend_options_are_checked_from_their_declarations():
     depth, intr = np.full((12, 12), 2.0, np.float32), gs.Intrinsics(10, 10, 5.5, 5.5)
     cases = [
-        ("poisson-disk:foo=1", "unknown option foo for sampler 'poisson-disk'; options are weight, min_distance, "
-                               "beta, window, radius, min_points, curvature, distance, edges, edge_threshold, "
-                               "semantic"),
+        (
+            "poisson-disk:foo=1",
+            "unknown option foo for sampler 'poisson-disk'; options are weight, min_distance, "
+            "beta, window, radius, min_points, curvature, distance, edges, edge_threshold, "
+            "semantic",
+        ),
         ("geometry:beta=true", "option beta of sampler 'geometry' must be a finite number >= 1, got True"),
         ("geometry:window=4", "option window of sampler 'geometry' must be an odd integer >= 3, got 4"),
         ("stratified:pick=best", "option pick of sampler 'stratified' must be one of 'random', 'max'"),
@@ -141,21 +161,35 @@ def test_sampler_and_backend_options_are_checked_from_their_declarations():
         with pytest.raises(ConfigError) as error:
             gs.sample(depth, 3, sampler=spec, intrinsics=intr, seed=0)
         assert str(error.value).startswith(message), (spec, str(error.value))
-    with_numpy = gs.sample(depth, np.int64(3), sampler="geometry", intrinsics=intr, seed=0,
-                           beta=np.float32(2), window=np.int64(5))
+    with_numpy = gs.sample(
+        depth,
+        np.int64(3),
+        sampler="geometry",
+        intrinsics=intr,
+        seed=0,
+        beta=np.float32(2),
+        window=np.int64(5),
+    )
     plain = gs.sample(depth, 3, sampler="geometry:beta=2,window=5", intrinsics=intr, seed=0)
     np.testing.assert_array_equal(with_numpy.rows, plain.rows)
-    with pytest.raises(ConfigError, match="unknown option colour for backend 'colorization'; options are solver, "
-                                          "tol, max_iter"):
+    with pytest.raises(
+        ConfigError,
+        match="unknown option colour for backend 'colorization'; options are solver, tol, max_iter",
+    ):
         get_backend("colorization:colour=red")
-    with pytest.raises(ConfigError, match="option max_iter of backend 'colorization' must be a positive integer"):
+    with pytest.raises(
+        ConfigError, match="option max_iter of backend 'colorization' must be a positive integer"
+    ):
         get_backend("colorization:max_iter=2.5")
     assert get_backend("colorization:solver=BiCGSTAB").solver == "bicgstab"
 
 
 def test_normal_options_are_one_checked_definition():
     assert NormalOptions() == NormalOptions(5, None, 5)
-    assert gs.estimate_normals(np.full((8, 8), 2.0, np.float32), gs.Intrinsics(8, 8, 3.5, 3.5)).options == NormalOptions()
+    assert (
+        gs.estimate_normals(np.full((8, 8), 2.0, np.float32), gs.Intrinsics(8, 8, 3.5, 3.5)).options
+        == NormalOptions()
+    )
     for bad in ({"window": 4}, {"window": True}, {"radius": 0.0}, {"min_points": 2}):
         with pytest.raises(ConfigError):
             NormalOptions(**bad)
@@ -163,4 +197,6 @@ def test_normal_options_are_one_checked_definition():
 
 def test_parse_spec_round_trip():
     assert parse_spec("poisson-disk:weight=geometry,min-distance=3") == (
-        "poisson-disk", {"weight": "geometry", "min_distance": 3})
+        "poisson-disk",
+        {"weight": "geometry", "min_distance": 3},
+    )

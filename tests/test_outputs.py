@@ -111,7 +111,10 @@ def test_a_failed_rename_undoes_the_ones_before(tmp_path, monkeypatch):
         return real_replace(src, dst)
 
     monkeypatch.setattr(outputs_module.os, "replace", replace)
-    with pytest.raises(OutputPathError, match="cannot write --third .*No space left"), outputs.commit() as staged:
+    with (
+        pytest.raises(OutputPathError, match="cannot write --third .*No space left"),
+        outputs.commit() as staged,
+    ):
         for output, text in ((first, "first, new"), (second, "second"), (third, "third")):
             staged[output].write_text(text)
     assert calls[:3] == ["first.txt", "second.txt", "third.txt"]
@@ -185,7 +188,10 @@ def test_kinds_and_suffixes(tmp_path):
 
 
 def test_unwritable_folder_is_refused_before_any_work(unwritable):
-    for register in (lambda o: o.file(unwritable / "s.npy", "--out"), lambda o: o.folder(unwritable / "run", "--out")):
+    for register in (
+        lambda o: o.file(unwritable / "s.npy", "--out"),
+        lambda o: o.folder(unwritable / "run", "--out"),
+    ):
         outputs = OutputSet()
         register(outputs)
         with pytest.raises(OutputPathError, match="does not accept new files"):

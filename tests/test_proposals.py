@@ -51,7 +51,10 @@ def test_cosine_at_a_pixel_is_the_whole_image_estimate(seed, shape, holes, windo
     np.testing.assert_array_equal(cosine > 0, full.valid.ravel()[pixels])
     np.testing.assert_allclose(cosine, full.view_cosine().ravel()[pixels], rtol=0, atol=2e-6)
     # one pixel at a time (the Poisson-disk draws): the same
-    frame, scratch = window_geometry(as_depth(depth, allow_nonfinite=True), intr, window, min_points), pixel_scratch()
+    frame, scratch = (
+        window_geometry(as_depth(depth, allow_nonfinite=True), intr, window, min_points),
+        pixel_scratch(),
+    )
     single = np.array([cosine_of_pixel(*frame, int(p), scratch) for p in pixels[:64]], np.float32)
     np.testing.assert_array_equal(single > 0, full.valid.ravel()[pixels[:64]])
     np.testing.assert_allclose(single, full.view_cosine().ravel()[pixels[:64]], rtol=0, atol=2e-6)
@@ -228,12 +231,25 @@ def test_poisson_disk_by_proposal_refuses_and_allows_fewer_like_the_whole_map(no
     normals = gs.estimate_normals(depth, intr) if normals_given else None
     with pytest.raises(NotEnoughPixelsError, match="only 6 pixels with a positive reliability"):
         gs.sample(depth, 7, sampler="poisson-disk:weight=geometry", intrinsics=intr, normals=normals, seed=0)
-    s = gs.sample(depth, 7, sampler="poisson-disk:weight=geometry", intrinsics=intr, normals=normals, seed=0,
-                  allow_fewer=True)
+    s = gs.sample(
+        depth,
+        7,
+        sampler="poisson-disk:weight=geometry",
+        intrinsics=intr,
+        normals=normals,
+        seed=0,
+        allow_fewer=True,
+    )
     assert sorted(s.rows * depth.shape[1] + s.cols) == sorted(flat)
     with pytest.raises(NotEnoughPixelsError, match="fit at min_distance=3"):
-        gs.sample(depth, 3, sampler="poisson-disk:weight=geometry,min_distance=3", intrinsics=intr,
-                  normals=normals, seed=0)
+        gs.sample(
+            depth,
+            3,
+            sampler="poisson-disk:weight=geometry,min_distance=3",
+            intrinsics=intr,
+            normals=normals,
+            seed=0,
+        )
 
 
 def test_stratified_by_proposal_quotas_are_those_of_the_exact_counts_when_a_partial_count_binds():

@@ -20,7 +20,9 @@ def analytic_cosine(intr, depth, normal):
         return np.abs(p @ np.asarray(normal)) / np.linalg.norm(p, axis=2)
 
 
-@pytest.mark.parametrize("normal", [(0.5, -0.2, -0.8), (-0.7, 0.1, -0.6), (0.1, 0.75, -0.6), (0.0, 0.0, -1.0)])
+@pytest.mark.parametrize(
+    "normal", [(0.5, -0.2, -0.8), (-0.7, 0.1, -0.6), (0.1, 0.75, -0.6), (0.0, 0.0, -1.0)]
+)
 @pytest.mark.parametrize("beta", [1.0, 2.0, 3.5])
 def test_reliability_of_a_plane_is_the_analytic_cosine_to_the_beta(normal, beta):
     # wide field of view: ‖p‖ and p_z differ by up to 20 % at the corners
@@ -39,7 +41,9 @@ def test_reliability_of_a_plane_is_the_analytic_cosine_to_the_beta(normal, beta)
 def test_default_beta_is_one():
     intr = small_intrinsics(64, 48, f=45.0)
     depth, true_n = render_plane(intr, 48, 64, (0.5, -0.2, -0.8), offset=-2.0)
-    np.testing.assert_allclose(gs.reliability(depth, intr), analytic_cosine(intr, depth, true_n[0, 0]), atol=2e-6)
+    np.testing.assert_allclose(
+        gs.reliability(depth, intr), analytic_cosine(intr, depth, true_n[0, 0]), atol=2e-6
+    )
 
 
 def hand_made_normals():
@@ -48,7 +52,11 @@ def hand_made_normals():
     points = np.array([[[0.0, 0.0, 2.0], [0.0, 3.0, 4.0]], [[3.0, 0.0, 4.0], [1.0, 1.0, 1.0]]])
     valid = np.array([[True, True], [True, False]])
     return SurfaceNormals(
-        normals.astype(np.float32), np.zeros((2, 2), np.float32), valid, points.astype(np.float32), DEFAULT_NORMALS
+        normals.astype(np.float32),
+        np.zeros((2, 2), np.float32),
+        valid,
+        points.astype(np.float32),
+        DEFAULT_NORMALS,
     )
 
 
@@ -73,8 +81,13 @@ def test_view_cosine_never_exceeds_one():
     raw = np.abs((normals.astype(np.float64) * points.astype(np.float32)).sum(2))
     raw /= np.linalg.norm(points.astype(np.float32).astype(np.float64), axis=2)
     assert (raw > 1).any(), "the scene must contain a rounding overshoot"
-    surface = SurfaceNormals(normals, np.zeros((64, 64), np.float32), np.ones((64, 64), bool),
-                             points.astype(np.float32), DEFAULT_NORMALS)
+    surface = SurfaceNormals(
+        normals,
+        np.zeros((64, 64), np.float32),
+        np.ones((64, 64), bool),
+        points.astype(np.float32),
+        DEFAULT_NORMALS,
+    )
     for beta in (1.0, 2.0, 3.0):
         assert surface.view_cosine(beta).max() == 1.0
 
@@ -90,7 +103,9 @@ def test_depth_without_intrinsics_raises():
         gs.reliability(np.ones((8, 8), np.float32))
 
 
-@pytest.mark.parametrize("options", [dict(window=3), dict(window=7, min_points=20), dict(radius=0.3, min_points=6)])
+@pytest.mark.parametrize(
+    "options", [dict(window=3), dict(window=7, min_points=20), dict(radius=0.3, min_points=6)]
+)
 def test_neighbourhood_options_reach_the_normals(options):
     rng = np.random.default_rng(3)
     v, u = np.mgrid[0:24, 0:32]

@@ -53,9 +53,13 @@ def test_factors_are_float32_and_clip_rounded_curvature():
     assert curvature_factor(kappa, 2.0).dtype == np.float32
     depth = np.ones((3, 4), dtype=np.float32)
     depth[:, 2:] = 2.0
-    for factor in (discontinuity_factor(depth, 1.0), discontinuity_factor(np.ones((3, 4)), 1.0),
-                   distance_factor(depth, 2), distance_factor(depth, "kinect"),
-                   semantic_factor(np.ones((3, 4), dtype=int), {1: 1})):
+    for factor in (
+        discontinuity_factor(depth, 1.0),
+        discontinuity_factor(np.ones((3, 4)), 1.0),
+        distance_factor(depth, 2),
+        distance_factor(depth, "kinect"),
+        semantic_factor(np.ones((3, 4), dtype=int), {1: 1}),
+    ):
         assert factor.dtype == np.float32 and factor.shape == (3, 4)
     assert kinect_axial_sigma(np.array([1.0], dtype=np.float32)).dtype == np.float64
 
@@ -166,8 +170,13 @@ def test_semantic_table_lookup_and_default():
 
 
 def test_semantic_table_checks_every_value():
-    for values, default in (({1: 0.5}, 1.5), ({1: None}, None), ({1: True}, None), ({1: "0.5"}, None),
-                            ({1: -0.1}, None)):
+    for values, default in (
+        ({1: 0.5}, 1.5),
+        ({1: None}, None),
+        ({1: True}, None),
+        ({1: "0.5"}, None),
+        ({1: -0.1}, None),
+    ):
         with pytest.raises(ConfigError, match=r"\[0, 1\]"):
             SemanticTable(values, default)
     table = SemanticTable({1: 0, 2: 1}, default=0.0)  # the ends of [0, 1] are allowed
@@ -180,7 +189,9 @@ def test_semantic_table_checks_every_value():
 
 def test_missing_class_ids_are_listed_up_to_ten():
     table = SemanticTable({0: 1.0}, source="mine")
-    with pytest.raises(ConfigError, match=r"mine has no reliability for class ids 1, 2, 3, 4, 5, 6, 7, 8, 9, 10 \.\.\.;"):
+    with pytest.raises(
+        ConfigError, match=r"mine has no reliability for class ids 1, 2, 3, 4, 5, 6, 7, 8, 9, 10 \.\.\.;"
+    ):
         table.lookup(np.arange(13))
     with pytest.raises(ConfigError, match=r"class ids 1, 2, 3, 4, 5, 6, 7, 8, 9, 10;"):
         table.lookup(np.arange(11))
@@ -225,7 +236,9 @@ def test_shipped_nyu40_table():
     # id → name → value, for a few classes of the shipped prior (docstring of reliability_terms)
     shipped = {0: 0.7, 1: 0.95, 2: 0.9, 9: 0.2, 19: 0.1, 22: 0.85, 25: 0.3}
     assert {i: table.values[i] for i in shipped} == shipped
-    np.testing.assert_allclose(semantic_factor(np.array([[1, 19], [9, 22]]), "nyu40"), [[0.95, 0.1], [0.2, 0.85]])
+    np.testing.assert_allclose(
+        semantic_factor(np.array([[1, 19], [9, 22]]), "nyu40"), [[0.95, 0.1], [0.2, 0.85]]
+    )
 
 
 def test_table_from_class_names_maps_other_ids_through_nyu40_names():
@@ -268,7 +281,9 @@ def test_reliability_terms_multiply():
     np.testing.assert_allclose(only_distance, angle_score(normals) * distance_factor(depth, 2), rtol=1e-6)
     strict_edges = reliability(normals, edges=2.0, edge_threshold=0.3)
     assert not np.array_equal(discontinuity_factor(depth, 2.0, 0.3), discontinuity_factor(depth, 2.0))
-    np.testing.assert_allclose(strict_edges, angle_score(normals) * discontinuity_factor(depth, 2.0, 0.3), rtol=1e-6)
+    np.testing.assert_allclose(
+        strict_edges, angle_score(normals) * discontinuity_factor(depth, 2.0, 0.3), rtol=1e-6
+    )
     for terms in (ReliabilityTerms(), ReliabilityTerms(curvature=1.0), ReliabilityTerms(distance="kinect")):
         assert terms.factor(normals).dtype == np.float32 and terms.factor(normals).shape == depth.shape
 

@@ -18,8 +18,14 @@ OPTIONS = {"frames": 2, "width": 48, "height": 36, "protocol": "sensor"}
 
 
 def _config(**changes) -> SampleDatasetConfig:
-    base = dict(dataset="synthetic", dataset_options=OPTIONS, sampler="geometry", ks=(10, 40), seeds=(0, 3),
-                progress=False)
+    base = dict(
+        dataset="synthetic",
+        dataset_options=OPTIONS,
+        sampler="geometry",
+        ks=(10, 40),
+        seeds=(0, 3),
+        progress=False,
+    )
     return SampleDatasetConfig(**{**base, **changes})
 
 
@@ -32,14 +38,19 @@ def test_files_hold_the_draws_of_the_evaluation_units(tmp_path):
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest == result.manifest and result.n_run == 8 and result.n_failed == 0
     assert [(f["frame"], f["k"], f["seed"]) for f in manifest["files"]] == [
-        (frame, k, seed) for frame in ("synthetic-0-0000", "synthetic-0-0001") for k in (10, 40) for seed in (0, 3)
+        (frame, k, seed)
+        for frame in ("synthetic-0-0000", "synthetic-0-0001")
+        for k in (10, 40)
+        for seed in (0, 3)
     ]
     dataset = open_dataset("synthetic", **OPTIONS)
     for position, frame_id in enumerate(dataset.ids):
         frame, normals, _ = prepare_frame(dataset, position, "depth")
         for k in (10, 40):
             for seed in (0, 3):
-                entry = next(f for f in manifest["files"] if (f["frame"], f["k"], f["seed"]) == (frame_id, k, seed))
+                entry = next(
+                    f for f in manifest["files"] if (f["frame"], f["k"], f["seed"]) == (frame_id, k, seed)
+                )
                 data = (tmp_path / entry["file"]).read_bytes()
                 assert entry["sha256"] == hashlib.sha256(data).hexdigest() and entry["k_drawn"] == k
                 with np.load(tmp_path / entry["file"], allow_pickle=False) as npz:
@@ -55,7 +66,11 @@ def test_files_hold_the_draws_of_the_evaluation_units(tmp_path):
                     assert mask.sum() == k and np.all(npz["depth"][~mask] == 0)
                     np.testing.assert_array_equal(npz["depth"][mask], frame.depth[mask])
                     assert (str(npz["frame"]), str(npz["sampler"]), int(npz["k"]), int(npz["seed"])) == (
-                        frame_id, "geometry", k, seed)
+                        frame_id,
+                        "geometry",
+                        k,
+                        seed,
+                    )
     assert manifest["sampler"] == "geometry" and manifest["dataset_options"] == OPTIONS
 
 
@@ -93,8 +108,22 @@ def test_an_interrupted_run_resumes_to_the_same_files_and_manifest(tmp_path, mon
 
 
 def test_cli_failures_exit_1_and_other_settings_are_refused(tmp_path, capsys):
-    args = ["sample-dataset", "--dataset", "synthetic", "--frames", "2", "--dataset-option", "width=32",
-            "--dataset-option", "height=24", "--k", "10,5000", "--no-progress", "--out", str(tmp_path)]
+    args = [
+        "sample-dataset",
+        "--dataset",
+        "synthetic",
+        "--frames",
+        "2",
+        "--dataset-option",
+        "width=32",
+        "--dataset-option",
+        "height=24",
+        "--k",
+        "10,5000",
+        "--no-progress",
+        "--out",
+        str(tmp_path),
+    ]
     assert main([*args, "--sampler", "uniform"]) == 1  # 5000 > 32x24 pixels
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert len(manifest["files"]) == 2 and len(manifest["failed"]) == 2

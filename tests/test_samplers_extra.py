@@ -231,7 +231,9 @@ def test_weighted_stratified_draws_each_cell_by_reliability(k, normals_given, se
     rng = np.random.default_rng(5)
     draws = []
     for _ in range(1500):
-        result = sample(depth, k, sampler="stratified:weight=geometry", intrinsics=intr, normals=normals, rng=rng)
+        result = sample(
+            depth, k, sampler="stratified:weight=geometry", intrinsics=intr, normals=normals, rng=rng
+        )
         draws.append(tuple(sorted(result.rows * 3 + result.cols)))
     assert fit_p_value(draws, law) > 1e-3
 
@@ -343,7 +345,9 @@ def dart_throwing(order, k: int, radius: float, width: int) -> tuple[int, ...]:
     return tuple(accepted)
 
 
-@pytest.mark.parametrize(("weight", "normals_given"), [("uniform", True), ("geometry", True), ("geometry", False)])
+@pytest.mark.parametrize(
+    ("weight", "normals_given"), [("uniform", True), ("geometry", True), ("geometry", False)]
+)
 def test_poisson_disk_at_a_fixed_distance_follows_its_visiting_order(weight, normals_given, serial_numba):
     # On a 2×3 plane (cos θ 0.083–0.98, exact) with r = 2, the accepted pixels are those of dart
     # throwing in a visiting order of successive draws ∝ weight; the exact law enumerates all
@@ -368,7 +372,9 @@ def test_weighted_poisson_disk_takes_its_first_pixel_by_reliability(serial_numba
     rng = np.random.default_rng(4)
     draws = []
     for _ in range(3000):
-        result = sample(depth, 1, sampler="poisson-disk:weight=geometry", intrinsics=intr, normals=normals, rng=rng)
+        result = sample(
+            depth, 1, sampler="poisson-disk:weight=geometry", intrinsics=intr, normals=normals, rng=rng
+        )
         draws.append(tuple(result.rows * 3 + result.cols))
     assert fit_p_value(draws, successive_draw_law(cosine, 1)) > 1e-3
 
@@ -383,10 +389,18 @@ def dyadic_weights(h: int, w: int, seed: int, hole_fraction: float, uniform: boo
 
 
 @settings(max_examples=40, deadline=None)
-@given(h=st.integers(3, 30), w=st.integers(3, 30), hole_fraction=st.floats(0, 0.6), k_frac=st.floats(0, 0.4),
-       seed=st.integers(0, 2**32 - 1), uniform=st.booleans(), fixed=st.booleans())
-def test_poisson_disk_matches_the_slow_reference_on_the_same_uniforms(h, w, hole_fraction, k_frac, seed, uniform,
-                                                                       fixed):
+@given(
+    h=st.integers(3, 30),
+    w=st.integers(3, 30),
+    hole_fraction=st.floats(0, 0.6),
+    k_frac=st.floats(0, 0.4),
+    seed=st.integers(0, 2**32 - 1),
+    uniform=st.booleans(),
+    fixed=st.booleans(),
+)
+def test_poisson_disk_matches_the_slow_reference_on_the_same_uniforms(
+    h, w, hole_fraction, k_frac, seed, uniform, fixed
+):
     # The kernel (urn, cover loops, reopening, radius schedule) against a plain re-statement:
     # each accepted pixel drawn ∝ weight among the candidates ≥ r from all accepted, r shrunk
     # by the documented rule when none is left. Exact sums: they agree pixel for pixel.
@@ -398,10 +412,15 @@ def test_poisson_disk_matches_the_slow_reference_on_the_same_uniforms(h, w, hole
     if fixed:
         r2, floor2, min_distance = 2.5**2, 2.5**2, 2.5
     else:
-        r2, floor2, min_distance = poisson_disk_start_radius((h, w), n, k) ** 2, poisson_disk_radius_bound(n, k) ** 2, None
+        r2, floor2, min_distance = (
+            poisson_disk_start_radius((h, w), n, k) ** 2,
+            poisson_disk_radius_bound(n, k) ** 2,
+            None,
+        )
     flat, radius = poisson_disk_indices(weights, k, np.random.default_rng(seed), min_distance)
-    expected, expected_r2 = reference_samplers.dart_throwing(weights, k, r2, floor2, not fixed,
-                                                             np.random.default_rng(seed))
+    expected, expected_r2 = reference_samplers.dart_throwing(
+        weights, k, r2, floor2, not fixed, np.random.default_rng(seed)
+    )
     np.testing.assert_array_equal(flat, expected)
     if k > 1 or fixed:
         assert radius == pytest.approx(math.sqrt(expected_r2), rel=1e-12)
@@ -429,10 +448,18 @@ def test_poisson_disk_relaxation_follows_its_exact_law(h, w, k):
 
 
 @settings(max_examples=40, deadline=None)
-@given(h=st.integers(2, 40), w=st.integers(2, 40), hole_fraction=st.floats(0, 0.7), k_frac=st.floats(0, 0.5),
-       seed=st.integers(0, 2**32 - 1), uniform=st.booleans(), pick_max=st.booleans())
-def test_stratified_matches_the_slow_reference_on_the_same_uniforms(h, w, hole_fraction, k_frac, seed, uniform,
-                                                                     pick_max):
+@given(
+    h=st.integers(2, 40),
+    w=st.integers(2, 40),
+    hole_fraction=st.floats(0, 0.7),
+    k_frac=st.floats(0, 0.5),
+    seed=st.integers(0, 2**32 - 1),
+    uniform=st.booleans(),
+    pick_max=st.booleans(),
+)
+def test_stratified_matches_the_slow_reference_on_the_same_uniforms(
+    h, w, hole_fraction, k_frac, seed, uniform, pick_max
+):
     weights = dyadic_weights(h, w, seed, hole_fraction, uniform)
     n = int(np.count_nonzero(weights))
     if n == 0:
@@ -462,10 +489,14 @@ def sobel_of_a_profile_by_hand(profile, sigma: float) -> np.ndarray:
     ends = np.arange(p.size)
     if sigma > 0:
         radius = int(4 * sigma + 0.5)
-        taps = np.exp(-np.arange(-radius, radius + 1) ** 2 / (2 * sigma**2))
+        taps = np.exp(-(np.arange(-radius, radius + 1) ** 2) / (2 * sigma**2))
         taps /= taps.sum()
-        p = np.array([sum(t * p[min(max(c - j, 0), p.size - 1)] for t, j in zip(taps, range(-radius, radius + 1)))
-                      for c in ends])
+        p = np.array(
+            [
+                sum(t * p[min(max(c - j, 0), p.size - 1)] for t, j in zip(taps, range(-radius, radius + 1)))
+                for c in ends
+            ]
+        )
     return np.abs(4 * (p[np.minimum(ends + 1, p.size - 1)] - p[np.maximum(ends - 1, 0)]))
 
 

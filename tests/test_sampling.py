@@ -29,8 +29,12 @@ def scene(seed: int, holes: float) -> np.ndarray:
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), holes=st.floats(0, 0.5), k=st.integers(1, 60),
-       sampler=st.sampled_from(["uniform", "geometry", "geometry:beta=5", "geometry:radius=0.3"]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    holes=st.floats(0, 0.5),
+    k=st.integers(1, 60),
+    sampler=st.sampled_from(["uniform", "geometry", "geometry:beta=5", "geometry:radius=0.3"]),
+)
 def test_contract(seed, holes, k, sampler):
     depth = scene(seed % 1000, holes)
     try:
@@ -78,8 +82,13 @@ def test_weighted_order_is_the_order_of_successive_draws():
 
 
 @settings(max_examples=60, deadline=None)
-@given(weights=st.lists(st.sampled_from([0.0, 1e-3, 0.5, 1.0, 7.0]) | st.floats(0, 100), min_size=1, max_size=300),
-       k_fraction=st.floats(0, 1), seed=st.integers(0, 2**32 - 1))
+@given(
+    weights=st.lists(
+        st.sampled_from([0.0, 1e-3, 0.5, 1.0, 7.0]) | st.floats(0, 100), min_size=1, max_size=300
+    ),
+    k_fraction=st.floats(0, 1),
+    seed=st.integers(0, 2**32 - 1),
+)
 def test_weighted_without_replacement_is_the_start_of_the_order(weights, k_fraction, seed):
     # The k first draws, in draw order, also for k = all positive weights and k beyond them.
     weights = np.array(weights, dtype=np.float32)
@@ -95,9 +104,16 @@ def test_weighted_without_replacement_is_the_start_of_the_order(weights, k_fract
 
 
 @settings(max_examples=40, deadline=None)
-@given(size=st.sampled_from([1, 5, 63, 64, 65, 700, 4096, 4097, 9000]), zero_fraction=st.floats(0, 0.9),
-       k_fraction=st.floats(0, 1), seed=st.integers(0, 2**32 - 1), dtype=st.sampled_from([np.float32, np.float64]))
-def test_weighted_draws_match_the_slow_reference_on_the_same_uniforms(size, zero_fraction, k_fraction, seed, dtype):
+@given(
+    size=st.sampled_from([1, 5, 63, 64, 65, 700, 4096, 4097, 9000]),
+    zero_fraction=st.floats(0, 0.9),
+    k_fraction=st.floats(0, 1),
+    seed=st.integers(0, 2**32 - 1),
+    dtype=st.sampled_from([np.float32, np.float64]),
+)
+def test_weighted_draws_match_the_slow_reference_on_the_same_uniforms(
+    size, zero_fraction, k_fraction, seed, dtype
+):
     # Sizes around the urn's block (64) and group (4096) edges. Dyadic weights make every sum
     # exact, so the urn (three levels of partial sums, blocks recomputed as draws empty them)
     # must pick exactly the index of a plain cumulative sum over the weights still left.

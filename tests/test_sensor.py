@@ -127,7 +127,13 @@ def test_projector_shadow_falls_on_the_side_away_from_the_projector(offset):
 def test_grazing_return_probability_formula():
     sensor = StructuredLightSensor(grazing_mid_deg=70.0, grazing_width_deg=4.0)
     theta = np.array([0.0, 66.0, 70.0, 74.0, 90.0])
-    expected = [1 / (1 + math.exp(-70 / 4)), math.e / (1 + math.e), 0.5, 1 / (1 + math.e), 1 / (1 + math.exp(5))]
+    expected = [
+        1 / (1 + math.exp(-70 / 4)),
+        math.e / (1 + math.e),
+        0.5,
+        1 / (1 + math.e),
+        1 / (1 + math.exp(5)),
+    ]
     np.testing.assert_allclose(sensor.grazing_return_prob(theta), expected, rtol=1e-12)
 
 

@@ -50,13 +50,15 @@ def exact_signed_rank_p(diff):
     diff = np.asarray(diff, dtype=np.float64)
     ranks = np.argsort(np.argsort(np.abs(diff))) + 1
     observed = ranks[diff > 0].sum()
-    signs = (np.arange(2 ** diff.size)[:, None] >> np.arange(diff.size)) & 1
+    signs = (np.arange(2**diff.size)[:, None] >> np.arange(diff.size)) & 1
     w_plus = signs @ ranks
     mean = ranks.sum() / 2
     return np.mean(np.abs(w_plus - mean) >= abs(observed - mean) - 1e-9)
 
 
-@pytest.mark.parametrize("diff", [[0.1, 0.2, 0.3], [1.0, 2.0, 3.0, 4.0, -5.0], [0.3, -0.1, 0.25, 0.7, 0.05, -0.45, 0.6]])
+@pytest.mark.parametrize(
+    "diff", [[0.1, 0.2, 0.3], [1.0, 2.0, 3.0, 4.0, -5.0], [0.3, -0.1, 0.25, 0.7, 0.05, -0.45, 0.6]]
+)
 def test_wilcoxon_p_is_the_exact_signed_rank_p(diff):
     base = np.linspace(1.0, 2.0, len(diff))
     assert wilcoxon_p(base + np.asarray(diff), base) == pytest.approx(exact_signed_rank_p(diff), rel=1e-9)

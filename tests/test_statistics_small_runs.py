@@ -100,14 +100,30 @@ def _records(n_frames: int, n_seeds: int) -> list[dict]:
         for seed in range(n_seeds):
             for sampler, offset in (("uniform", 0.0), ("geometry", -0.05)):
                 mae = 0.3 + 0.05 * f + offset + rng.normal(0, 0.02)
-                records.append({"frame": f"f{f}", "k": 100, "sampler": sampler, "seed": seed,
-                                "backend": "linear", "status": "ok", "mae": mae, "rmse": 1.5 * mae})
+                records.append(
+                    {
+                        "frame": f"f{f}",
+                        "k": 100,
+                        "sampler": sampler,
+                        "seed": seed,
+                        "backend": "linear",
+                        "status": "ok",
+                        "mae": mae,
+                        "rmse": 1.5 * mae,
+                    }
+                )
     return records
 
 
 def _report(n_frames: int, n_seeds: int):
-    config = EvaluationConfig(dataset="synthetic", ks=(100,), samplers=("uniform", "geometry"),
-                              backends=("linear",), seeds=tuple(range(n_seeds)), bootstrap_resamples=2000)
+    config = EvaluationConfig(
+        dataset="synthetic",
+        ks=(100,),
+        samplers=("uniform", "geometry"),
+        backends=("linear",),
+        seeds=tuple(range(n_seeds)),
+        bootstrap_resamples=2000,
+    )
     summary = build_summary(_records(n_frames, n_seeds), config, [f"f{f}" for f in range(n_frames)])
     rows = list(csv.DictReader(io.StringIO(summary_csv(summary))))
     return summary, summary_markdown(summary, config, n_frames), rows
@@ -115,7 +131,9 @@ def _report(n_frames: int, n_seeds: int):
 
 def test_report_of_one_frame_and_one_seed_says_na_and_why():
     summary, md, rows = _report(1, 1)
-    assert "| n/a (one frame, one seed: nothing to resample) | n/a (one frame: a test needs several) | 1 |" in md
+    assert (
+        "| n/a (one frame, one seed: nothing to resample) | n/a (one frame: a test needs several) | 1 |" in md
+    )
     assert rows[0]["ci_low_mae"] == rows[0]["ci_high_mae"] == "n/a"
     assert rows[0]["ci_note_mae"] == "one frame, one seed: nothing to resample"
     assert all(np.isnan(c["p_value"]) for c in summary.comparisons)

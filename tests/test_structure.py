@@ -58,7 +58,7 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == "open":
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state and (found := visit(nxt)):
                 return found
         state[node] = "done"
@@ -96,9 +96,11 @@ def test_a_registry_imports_nothing_of_its_package(package):
 
 
 def test_the_completion_package_loads_no_torch():
-    code = ("import sys, geosparse.completion as c\n"
-            "assert 'marigold-dc' in c.available_backends(), c.available_backends()\n"
-            "print(sorted(m for m in ('torch', 'diffusers', 'transformers', 'ray') if m in sys.modules))")
+    code = (
+        "import sys, geosparse.completion as c\n"
+        "assert 'marigold-dc' in c.available_backends(), c.available_backends()\n"
+        "print(sorted(m for m in ('torch', 'diffusers', 'transformers', 'ray') if m in sys.modules))"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "[]", result.stdout

@@ -49,8 +49,12 @@ def scene(seed, height=48, width=64):
     """Two tilted planes meeting at a depth step, a noisy patch, random holes and a single
     valid row on a plane (collinear points: the degeneracy rule must reject those windows)."""
     rng = np.random.default_rng(seed)
-    intr = gs.Intrinsics(rng.uniform(40, 90), rng.uniform(40, 90), width / 2 + rng.uniform(-3, 3),
-                         height / 2 + rng.uniform(-3, 3))
+    intr = gs.Intrinsics(
+        rng.uniform(40, 90),
+        rng.uniform(40, 90),
+        width / 2 + rng.uniform(-3, 3),
+        height / 2 + rng.uniform(-3, 3),
+    )
     tilt = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), -1.0])
     left = plane_depth(height, width, intr, tilt, -rng.uniform(1.0, 3.0))
     tilt = np.array([rng.uniform(-0.9, 0.9), 0.2, -1.0])
@@ -87,8 +91,8 @@ def window_eigenvalues(depth, intr, window):
     padded_points = np.pad(points, ((half, half), (half, half), (0, 0)))
     padded_valid = np.pad(valid, half).astype(np.float64)
     offsets = list(itertools.product(range(window), repeat=2))
-    p = np.stack([padded_points[dv:dv + height, du:du + width] for dv, du in offsets])
-    w = np.stack([padded_valid[dv:dv + height, du:du + width] for dv, du in offsets])[..., None]
+    p = np.stack([padded_points[dv : dv + height, du : du + width] for dv, du in offsets])
+    w = np.stack([padded_valid[dv : dv + height, du : du + width] for dv, du in offsets])[..., None]
     n = np.maximum(w.sum(0), 1)
     q = (p - (w * p).sum(0) / n) * w
     cov = np.einsum("khwi,khwj->hwij", q, q) / n[..., None]
@@ -114,7 +118,7 @@ def undecidable_degeneracy(depth, intr, window, min_points):
     half = window // 2
     padded = np.pad(valid, half)
     for dv, du in itertools.product(range(window), repeat=2):
-        counts += padded[dv:dv + depth.shape[0], du:du + depth.shape[1]]
+        counts += padded[dv : dv + depth.shape[0], du : du + depth.shape[1]]
     eps = np.finfo(np.float64).eps
     delta = eps * sum(depth.shape) * spread / np.maximum(counts, 1)
     near = np.abs(lam[..., 1] - DEGENERACY_RATIO * lam[..., 2]) <= 4 * (delta + eps * lam[..., 2])
@@ -172,7 +176,7 @@ def test_scene_exercises_every_rejection_rule():
     counts = np.zeros_like(depth)
     padded = np.pad(valid, 2)
     for dv, du in itertools.product(range(5), range(5)):
-        counts += padded[dv:dv + depth.shape[0], du:du + depth.shape[1]]
+        counts += padded[dv : dv + depth.shape[0], du : du + depth.shape[1]]
     assert (~valid & (counts >= 5)).any()  # invalid centre
     assert (valid & (counts < 5)).any()  # too few neighbours
     degenerate = valid & (counts >= 5) & ~ref.valid

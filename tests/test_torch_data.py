@@ -29,7 +29,7 @@ def make_frames(count=6, height=24, width=32, seed=0, labels=False):
         intr = gs.Intrinsics(30 + i, 31 + i, width / 2, height / 2)
         u = (np.arange(width) - intr.cx) / intr.fx
         v = (np.arange(height) - intr.cy) / intr.fy
-        depth = (2.0 / (1 + rng.uniform(-0.4, 0.4) * u[None, :] + rng.uniform(-0.4, 0.4) * v[:, None]))
+        depth = 2.0 / (1 + rng.uniform(-0.4, 0.4) * u[None, :] + rng.uniform(-0.4, 0.4) * v[:, None])
         depth = depth.astype(np.float32)
         depth[rng.random(depth.shape) < 0.15] = 0
         rgb = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
@@ -197,7 +197,9 @@ def test_forked_worker_with_inherited_openmp_threads_explains_the_fix():
     """With numba's OpenMP layer forced and started before the fork, the worker raises a
     ConfigError naming the fixes instead of being terminated."""
     env = {**os.environ, "PYTHONPATH": str(SRC), "NUMBA_THREADING_LAYER": "omp"}
-    result = subprocess.run([sys.executable, "-c", WORKER_AFTER_OPENMP], env=env, capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-c", WORKER_AFTER_OPENMP], env=env, capture_output=True, text=True
+    )
     if "no-omp" in result.stderr:
         pytest.skip("numba's OpenMP threading layer is not available here")
     assert "ConfigError:" in result.stdout and "NUMBA_THREADING_LAYER" in result.stdout, result.stderr

@@ -58,7 +58,9 @@ def test_contract_and_spacing(device, parallel, spec):
 
     def draw():
         generator = torch.Generator(device=device).manual_seed(2)
-        return gt.sample(depth, k, sampler=spec, intrinsics=intrinsics, generator=generator, parallel=parallel)
+        return gt.sample(
+            depth, k, sampler=spec, intrinsics=intrinsics, generator=generator, parallel=parallel
+        )
 
     drawn, again = draw(), draw()
     assert torch.equal(drawn.indices, again.indices)
@@ -107,15 +109,22 @@ def sequential_dart_throwing(keys: np.ndarray, width: int, r2: float) -> list[in
     is accepted when its squared distance to every accepted one is at least r2."""
     accepted: list[int] = []
     for i in np.argsort(keys, kind="stable"):
-        if np.isfinite(keys[i]) and all((i // width - a // width) ** 2 + (i % width - a % width) ** 2 >= r2
-                                        for a in accepted):
+        if np.isfinite(keys[i]) and all(
+            (i // width - a // width) ** 2 + (i % width - a % width) ** 2 >= r2 for a in accepted
+        ):
             accepted.append(int(i))
     return accepted
 
 
 @settings(max_examples=30, deadline=None)
-@given(h=st.integers(4, 40), w=st.integers(4, 40), density=st.floats(0.2, 1.0), seed=st.integers(0, 2**32 - 1),
-       radii=st.lists(st.floats(1.0, 9.0), min_size=1, max_size=3), needed_frac=st.floats(0.05, 1.5))
+@given(
+    h=st.integers(4, 40),
+    w=st.integers(4, 40),
+    density=st.floats(0.2, 1.0),
+    seed=st.integers(0, 2**32 - 1),
+    radii=st.lists(st.floats(1.0, 9.0), min_size=1, max_size=3),
+    needed_frac=st.floats(0.05, 1.5),
+)
 def test_parallel_rounds_find_the_sequential_dart_throwing(h, w, density, seed, radii, needed_frac):
     # Given the keys, the rounds (cells of side ⌊r_min/√2⌋, local minima of their cells'
     # least live keys) must return exactly the first pixels of sequential dart throwing in key
@@ -136,7 +145,9 @@ def test_parallel_rounds_find_the_sequential_dart_throwing(h, w, density, seed, 
         assert got[: needed[b]] == expected[b][: needed[b]]
         assert bool(jammed[b]) == (len(expected[b]) < needed[b])
         if jammed[b]:  # ran to the end: the nearest squared distances are exact below r²
-            brute = np.array([min(((i // w - a // w) ** 2 + (i % w - a % w) ** 2) for a in got) for i in range(h * w)])
+            brute = np.array(
+                [min(((i // w - a // w) ** 2 + (i % w - a % w) ** 2) for a in got) for i in range(h * w)]
+            )
             close = brute < r2[b]
             np.testing.assert_array_equal(nearest[b].numpy()[close], brute[close])
             assert (nearest[b].numpy()[~close] >= r2[b]).all()
@@ -154,7 +165,10 @@ def test_poisson_disk_follows_the_relaxation_law(h, w, k):
     law = {(flat, round(r2, 9)): p for (flat, r2), p in law.items()}
     batch = torch.from_numpy(weights).expand(4000, h, w)
     indices, radius = spatial.poisson_disk_draws(batch, k, torch.Generator().manual_seed(5), parallel=True)
-    draws = [(tuple(sorted(row)), round(r * r, 9)) for row, r in zip(indices.tolist(), radius.tolist(), strict=True)]
+    draws = [
+        (tuple(sorted(row)), round(r * r, 9))
+        for row, r in zip(indices.tolist(), radius.tolist(), strict=True)
+    ]
     assert fit_p_value(draws, law) > 1e-3
 
 
@@ -171,9 +185,13 @@ def test_poisson_disk_takes_its_radii_from_the_pixels_it_is_told(parallel):
     )
     law = {(flat, round(r2, 9)): p for (flat, r2), p in law.items()}
     batch = torch.from_numpy(weights).expand(2000, h, w)
-    indices, radius = spatial.poisson_disk_draws(batch, k, torch.Generator().manual_seed(3), parallel=parallel,
-                                                 schedule_pixels=[h * w] * 2000)
-    draws = [(tuple(sorted(row)), round(r * r, 9)) for row, r in zip(indices.tolist(), radius.tolist(), strict=True)]
+    indices, radius = spatial.poisson_disk_draws(
+        batch, k, torch.Generator().manual_seed(3), parallel=parallel, schedule_pixels=[h * w] * 2000
+    )
+    draws = [
+        (tuple(sorted(row)), round(r * r, 9))
+        for row, r in zip(indices.tolist(), radius.tolist(), strict=True)
+    ]
     assert fit_p_value(draws, law) > 1e-3
 
 
@@ -190,7 +208,10 @@ def test_poisson_disk_at_a_fixed_distance_follows_dart_throwing():
     live = torch.ones(3000, 6, dtype=torch.bool)
     keys = spatial._keys(batch.flatten(1), live, torch.Generator().manual_seed(9))
     found, _ = spatial.dart_throwing_by_keys(
-        keys, 3, torch.full((3000,), 4.0, dtype=torch.float64), torch.full((3000,), 2),
+        keys,
+        3,
+        torch.full((3000,), 4.0, dtype=torch.float64),
+        torch.full((3000,), 2),
         torch.full((3000, 6), torch.iinfo(torch.int32).max, dtype=torch.int32),
     )
     assert fit_p_value([tuple(f[:2].tolist()) for f in found], law) > 1e-3
@@ -203,8 +224,11 @@ def test_rounds_and_kernel_draw_the_same_radii_and_spacing(weighted):
     # distribution (means within 4 standard errors of their difference; the radius takes
     # few values, so its law is also compared cell by cell).
     depth, _ = wavy(36, 48, 7)
-    weights = torch.from_numpy(np.random.default_rng(3).random(depth.shape) ** 2 * (depth > 0) if weighted
-                               else (depth > 0).astype(np.float64))
+    weights = torch.from_numpy(
+        np.random.default_rng(3).random(depth.shape) ** 2 * (depth > 0)
+        if weighted
+        else (depth > 0).astype(np.float64)
+    )
     batch = weights.expand(300, *depth.shape).contiguous()
     by_rounds = spatial.poisson_disk_draws(batch, 40, torch.Generator().manual_seed(1), parallel=True)
     by_kernel = spatial.poisson_disk_draws(batch, 40, torch.Generator().manual_seed(2), parallel=False)
@@ -229,8 +253,12 @@ def test_rounds_and_kernel_draw_the_same_radii_and_spacing(weighted):
 def test_weighted_poisson_disk_prefers_reliable_pixels():
     h, w, k = 30, 60, 60
     weights = torch.from_numpy(np.random.default_rng(5).random((h, w)) ** 3 + 0.01)
-    weighted, _ = spatial.poisson_disk_draws(weights.expand(40, h, w), k, torch.Generator().manual_seed(1), parallel=True)
-    plain, _ = spatial.poisson_disk_draws(torch.ones(40, h, w), k, torch.Generator().manual_seed(1), parallel=True)
+    weighted, _ = spatial.poisson_disk_draws(
+        weights.expand(40, h, w), k, torch.Generator().manual_seed(1), parallel=True
+    )
+    plain, _ = spatial.poisson_disk_draws(
+        torch.ones(40, h, w), k, torch.Generator().manual_seed(1), parallel=True
+    )
     flat = weights.flatten()
     assert float(flat[weighted].mean()) > 1.8 * float(flat[plain].mean())
 
@@ -247,8 +275,9 @@ def test_weighted_stratified_draws_each_cell_by_reliability(k):
         tuple(sorted(pick)): math.prod(weights.flat[i] / weights.flat[m].sum() for i, m in zip(pick, members))
         for pick in itertools.product(*members)
     }
-    drawn = spatial.stratified_draws(torch.from_numpy(weights).expand(3000, 2, 3), k, torch.Generator().manual_seed(3),
-                                     parallel=True)
+    drawn = spatial.stratified_draws(
+        torch.from_numpy(weights).expand(3000, 2, 3), k, torch.Generator().manual_seed(3), parallel=True
+    )
     assert fit_p_value([tuple(sorted(row)) for row in drawn.tolist()], law) > 1e-3
 
 
@@ -261,8 +290,9 @@ def test_stratified_quotas_hand_over_from_empty_cells_at_random():
     depth[:, row_edges[0] : row_edges[1], :] = 0
     drawn = spatial.stratified_draws(depth, k, torch.Generator().manual_seed(4), parallel=True).numpy()
     n_cells = (row_edges.size - 1) * (col_edges.size - 1)
-    per_cell = np.stack([np.bincount(cell_of(*np.divmod(row, w), row_edges, col_edges), minlength=n_cells)
-                         for row in drawn])
+    per_cell = np.stack(
+        [np.bincount(cell_of(*np.divmod(row, w), row_edges, col_edges), minlength=n_cells) for row in drawn]
+    )
     first_row = col_edges.size - 1
     assert (per_cell[:, :first_row] == 0).all()
     shares = per_cell[:, first_row:]
@@ -276,7 +306,9 @@ def test_allocate_quotas_matches_the_numpy_rule():
     quota = spatial.allocate_quotas(capacity, 9, torch.Generator().manual_seed(0))
     assert quota[0].tolist() == [1, 4, 4, 0]
     assert quota[1, 0] == 0 and int(quota[1].sum()) == 9 and set(quota[1, 1:].tolist()) <= {3}
-    extra = spatial.allocate_quotas(torch.tensor([[0, 5, 5, 5]]).expand(3000, 4), 4, torch.Generator().manual_seed(1))
+    extra = spatial.allocate_quotas(
+        torch.tensor([[0, 5, 5, 5]]).expand(3000, 4), 4, torch.Generator().manual_seed(1)
+    )
     assert (extra.sum(dim=1) == 4).all() and (extra[:, 0] == 0).all()
     share = (extra[:, 1:] == 2).double().mean(dim=0).numpy()
     assert np.abs(share - 1 / 3).max() < 5 * math.sqrt((1 / 3) * (2 / 3) / 3000)

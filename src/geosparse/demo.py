@@ -43,8 +43,10 @@ def default_backends() -> tuple[str, ...]:
     warning, where torch is not installed."""
     if all(importlib.util.find_spec(name) for name in ("torch", "safetensors")):
         return ("learned", "colorization")
-    warnings.warn("the learned backend needs torch (pip install 'geosparse[torch]'); the demo runs colorization only",
-                  stacklevel=2)
+    warnings.warn(
+        "the learned backend needs torch (pip install 'geosparse[torch]'); the demo runs colorization only",
+        stacklevel=2,
+    )
     return ("colorization",)
 
 
@@ -185,7 +187,8 @@ def summary_markdown(config: DemoConfig, result: DemoResult) -> str:
         "# geosparse demo: geometry-aware vs uniform sparse depth on synthetic rooms\n",
         f"{config.frames} procedural scenes (seed {config.seed}) at {config.width}×{config.height}, "
         f"K ∈ {{{', '.join(str(k) for k in config.ks)}}}, samplers {', '.join(config.samplers)}, "
-        f"backends {', '.join(f'`{b}`' for b in config.backends)}, seeds {list(config.seeds)}. Errors in metres against the true depth.\n",
+        f"backends {', '.join(f'`{b}`' for b in config.backends)}, seeds {list(config.seeds)}. Errors in "
+        "metres against the true depth.\n",
         "![scene](scene.png)\n",
         "`scene.png`: a scene, its materials, the simulated Kinect's raw depth with its holes, the "
         "reliability cos^β θ the geometry sampler computes from that depth, and the sensor's error.\n",

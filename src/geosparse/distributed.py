@@ -286,8 +286,11 @@ class RaySession:
             if not waiting:
                 self._start_worker()  # every worker is gone: start one and go on
                 continue
-            ready, _ = ray.wait([s.ready if s.ready is not None else s.stream for s in waiting],
-                                num_returns=1, timeout=_POLL_S)
+            ready, _ = ray.wait(
+                [s.ready if s.ready is not None else s.stream for s in waiting],
+                num_returns=1,
+                timeout=_POLL_S,
+            )
             for slot in waiting:
                 if slot.ready is not None and slot.ready in ready:
                     self._started(slot)
@@ -302,8 +305,11 @@ class RaySession:
             slot.task = slot.stream = None
             return
         except ray_errors.RayTaskError as exc:
-            raise _job_error(exc, f"a Ray worker on {slot.info['host']} failed on frame "
-                             f"{slot.task.frame_id} (the dataset must be readable at the same path on every node)") from None
+            raise _job_error(
+                exc,
+                f"a Ray worker on {slot.info['host']} failed on frame "
+                f"{slot.task.frame_id} (the dataset must be readable at the same path on every node)",
+            ) from None
         except _LOST as exc:
             yield from self._worker_lost(slot, exc, queue)
             return

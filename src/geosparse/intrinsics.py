@@ -45,9 +45,7 @@ class Intrinsics:
                 raise IntrinsicsError(f"intrinsics {name}={value} is not finite; give finite pixel values")
             object.__setattr__(self, name, value)
         if self.fx <= 0 or self.fy <= 0:
-            raise IntrinsicsError(
-                f"focal lengths must be positive pixels, got fx={self.fx}, fy={self.fy}"
-            )
+            raise IntrinsicsError(f"focal lengths must be positive pixels, got fx={self.fx}, fy={self.fy}")
         for name in ("width", "height"):
             value = getattr(self, name)
             if value is None:
@@ -74,9 +72,7 @@ class Intrinsics:
         if k.shape != (3, 3):
             raise IntrinsicsError(f"camera matrix must be 3x3, got shape {k.shape}")
         if not np.allclose([k[0, 1], k[1, 0], k[2, 0], k[2, 1]], 0.0) or not np.isclose(k[2, 2], 1.0):
-            raise IntrinsicsError(
-                "camera matrix must have the form [[fx,0,cx],[0,fy,cy],[0,0,1]] (no skew)"
-            )
+            raise IntrinsicsError("camera matrix must have the form [[fx,0,cx],[0,fy,cy],[0,0,1]] (no skew)")
         return cls(k[0, 0], k[1, 1], k[0, 2], k[1, 2], width, height)
 
     @classmethod
@@ -84,9 +80,7 @@ class Intrinsics:
         """Parse ``"fx,fy,cx,cy"`` (optionally ``",width,height"``)."""
         parts = [p.strip() for p in text.split(",")]
         if len(parts) not in (4, 6):
-            raise IntrinsicsError(
-                f"intrinsics {text!r} must be 'fx,fy,cx,cy' or 'fx,fy,cx,cy,width,height'"
-            )
+            raise IntrinsicsError(f"intrinsics {text!r} must be 'fx,fy,cx,cy' or 'fx,fy,cx,cy,width,height'")
         try:
             values = [float(p) for p in parts]
         except ValueError:
@@ -166,8 +160,12 @@ class Intrinsics:
         height = None if self.height is None else round(self.height * sy)
         half = 0.5 if centre_aligned else 0.0
         return Intrinsics(
-            self.fx * sx, self.fy * sy, (self.cx + half) * sx - half, (self.cy + half) * sy - half,
-            width, height,
+            self.fx * sx,
+            self.fy * sy,
+            (self.cx + half) * sx - half,
+            (self.cy + half) * sy - half,
+            width,
+            height,
         )
 
     def resized(self, width: int, height: int, *, centre_aligned: bool = True) -> Intrinsics:
@@ -192,7 +190,9 @@ class Intrinsics:
             raise IntrinsicsError(
                 f"intrinsics are for {self.width}x{self.height} images but the image is {w}x{h}; {fix}",
                 remedies=(
-                    Remedy(fix, "intrinsics", f"give {{flag}} of a {w}x{h} camera, or fx,fy,cx,cy without a size"),
+                    Remedy(
+                        fix, "intrinsics", f"give {{flag}} of a {w}x{h} camera, or fx,fy,cx,cy without a size"
+                    ),
                 ),
             )
 

@@ -39,8 +39,14 @@ from .options import ODD, POSITIVE, Range, check_fields
 from .validation import as_depth, check_intrinsics
 
 __all__ = [
-    "SurfaceNormals", "estimate_normals", "NormalOptions", "DEFAULT_NORMALS", "DEGENERACY_RATIO", "MAX_RADIUS_M",
-    "check_window_fits", "float32_rays",
+    "SurfaceNormals",
+    "estimate_normals",
+    "NormalOptions",
+    "DEFAULT_NORMALS",
+    "DEGENERACY_RATIO",
+    "MAX_RADIUS_M",
+    "check_window_fits",
+    "float32_rays",
 ]
 
 #: Largest radius (metres) of radius mode: a neighbourhood a metre across is no longer a patch
@@ -170,8 +176,10 @@ def float32_rays(shape: tuple[int, int], intrinsics) -> tuple[np.ndarray, np.nda
     :func:`~geosparse.backprojection.pixel_rays`: in float32, as backproject() multiplies
     them, so that the kernels' points agree with it bit for bit."""
     xn, yn = pixel_rays(*shape, intrinsics)
-    return (np.ascontiguousarray(xn.ravel(), dtype=np.float32),
-            np.ascontiguousarray(yn.ravel(), dtype=np.float32))
+    return (
+        np.ascontiguousarray(xn.ravel(), dtype=np.float32),
+        np.ascontiguousarray(yn.ravel(), dtype=np.float32),
+    )
 
 
 def check_window_fits(window: int, shape: tuple[int, ...]) -> None:
@@ -194,8 +202,11 @@ def _allocate(height: int, width: int) -> tuple[np.ndarray, ...]:
     (about as long as the normals themselves took otherwise).
     """
     layout = (  # float32 ones first, so that every array is aligned
-        ((height, width, 3), np.float32), ((height, width, 3), np.float32),
-        ((height, width), np.float32), ((height, width), np.float32), ((height, width), np.bool_),
+        ((height, width, 3), np.float32),
+        ((height, width, 3), np.float32),
+        ((height, width), np.float32),
+        ((height, width), np.float32),
+        ((height, width), np.bool_),
     )
     sizes = [math.prod(shape) * np.dtype(dtype).itemsize for shape, dtype in layout]
     block = np.empty(sum(sizes), dtype=np.uint8)
@@ -411,9 +422,38 @@ def _store_points(depth, xn, yn, r, points):
 #: of lane i at ``q * _CHUNK + i``: constant offsets, so that the compiler sees that the
 #: quantities do not overlap and vectorises the loops over a chunk.
 _CHUNK = 128
-(_N, _SX, _SY, _SZ, _SXX, _SXY, _SXZ, _SYY, _SYZ, _SZZ, _PX, _PY, _PZ,
- _A00, _A01, _A02, _A11, _A12, _A22, _C2, _DET, _USABLE, _LAMBDA, _LATE,
- _NX, _NY, _NZ, _KAPPA, _COS, _OK) = range(30)
+(
+    _N,
+    _SX,
+    _SY,
+    _SZ,
+    _SXX,
+    _SXY,
+    _SXZ,
+    _SYY,
+    _SYZ,
+    _SZZ,
+    _PX,
+    _PY,
+    _PZ,
+    _A00,
+    _A01,
+    _A02,
+    _A11,
+    _A12,
+    _A22,
+    _C2,
+    _DET,
+    _USABLE,
+    _LAMBDA,
+    _LATE,
+    _NX,
+    _NY,
+    _NZ,
+    _KAPPA,
+    _COS,
+    _OK,
+) = range(30)
 _SCRATCH_ROWS = 30
 _C2_32, _DET_32, _LAMBDA_32, _STEP_32 = range(4)  # the float32 scratch of the Halley steps
 _SCRATCH32_ROWS = 4
@@ -450,7 +490,11 @@ def _load_window_sums(columns, half, u0, m, s):
 def _load_points(depth, xn, yn, v, u0, m, s):
     ray_y = yn[v]
     z_row, x_rays = depth[v, u0 : u0 + m], xn[u0 : u0 + m]
-    px, py, pz = s[_PX * _CHUNK : (_PX + 1) * _CHUNK], s[_PY * _CHUNK : (_PY + 1) * _CHUNK], s[_PZ * _CHUNK : (_PZ + 1) * _CHUNK]
+    px, py, pz = (
+        s[_PX * _CHUNK : (_PX + 1) * _CHUNK],
+        s[_PY * _CHUNK : (_PY + 1) * _CHUNK],
+        s[_PZ * _CHUNK : (_PZ + 1) * _CHUNK],
+    )
     for i in range(m):
         z = z_row[i]
         px[i] = x_rays[i] * z
@@ -474,8 +518,15 @@ def _solve_chunk(s, s32, min_points):
     for i in range(_CHUNK):
         n = s[_N * _CHUNK + i]
         a00, a01, a02, a11, a12, a22, c2, det, spread = _normalised_covariance(
-            n, s[_SX * _CHUNK + i], s[_SY * _CHUNK + i], s[_SZ * _CHUNK + i], s[_SXX * _CHUNK + i],
-            s[_SXY * _CHUNK + i], s[_SXZ * _CHUNK + i], s[_SYY * _CHUNK + i], s[_SYZ * _CHUNK + i],
+            n,
+            s[_SX * _CHUNK + i],
+            s[_SY * _CHUNK + i],
+            s[_SZ * _CHUNK + i],
+            s[_SXX * _CHUNK + i],
+            s[_SXY * _CHUNK + i],
+            s[_SXZ * _CHUNK + i],
+            s[_SYY * _CHUNK + i],
+            s[_SYZ * _CHUNK + i],
             s[_SZZ * _CHUNK + i],
         )
         s[_A00 * _CHUNK + i], s[_A01 * _CHUNK + i], s[_A02 * _CHUNK + i] = a00, a01, a02
@@ -487,7 +538,9 @@ def _solve_chunk(s, s32, min_points):
         s[_USABLE * _CHUNK + i] = 1.0 if usable else 0.0
     for _ in range(_ROOT_STEPS):
         for i in range(_CHUNK):
-            step = _halley_step(s32[_LAMBDA_32 * _CHUNK + i], s32[_C2_32 * _CHUNK + i], s32[_DET_32 * _CHUNK + i])
+            step = _halley_step(
+                s32[_LAMBDA_32 * _CHUNK + i], s32[_C2_32 * _CHUNK + i], s32[_DET_32 * _CHUNK + i]
+            )
             s32[_LAMBDA_32 * _CHUNK + i] -= step
             s32[_STEP_32 * _CHUNK + i] = step
     pending = 0
@@ -504,9 +557,18 @@ def _solve_chunk(s, s32, min_points):
             s[_LAMBDA * _CHUNK + i] = _trigonometric_root(s[_C2 * _CHUNK + i], s[_DET * _CHUNK + i])
     for i in range(_CHUNK):
         nx, ny, nz, kappa, cos, ok = _oriented_normal(
-            s[_A00 * _CHUNK + i], s[_A01 * _CHUNK + i], s[_A02 * _CHUNK + i], s[_A11 * _CHUNK + i],
-            s[_A12 * _CHUNK + i], s[_A22 * _CHUNK + i], s[_C2 * _CHUNK + i], s[_LAMBDA * _CHUNK + i],
-            s[_USABLE * _CHUNK + i] > 0.0, s[_PX * _CHUNK + i], s[_PY * _CHUNK + i], s[_PZ * _CHUNK + i],
+            s[_A00 * _CHUNK + i],
+            s[_A01 * _CHUNK + i],
+            s[_A02 * _CHUNK + i],
+            s[_A11 * _CHUNK + i],
+            s[_A12 * _CHUNK + i],
+            s[_A22 * _CHUNK + i],
+            s[_C2 * _CHUNK + i],
+            s[_LAMBDA * _CHUNK + i],
+            s[_USABLE * _CHUNK + i] > 0.0,
+            s[_PX * _CHUNK + i],
+            s[_PY * _CHUNK + i],
+            s[_PZ * _CHUNK + i],
         )
         s[_NX * _CHUNK + i], s[_NY * _CHUNK + i], s[_NZ * _CHUNK + i] = nx, ny, nz
         s[_KAPPA * _CHUNK + i], s[_COS * _CHUNK + i] = kappa, cos
@@ -559,8 +621,21 @@ def _window_band(depth, xn, yn, half, min_points, ref, v0, v1, points, normals, 
 @numba.njit(**_JIT, parallel=True)
 def _window_bands(depth, xn, yn, half, min_points, ref, bands, points, normals, curvature, valid, cosine):
     for b in numba.prange(bands.shape[0]):
-        _window_band(depth, xn, yn, half, min_points, ref, bands[b, 0], bands[b, 1],
-                     points, normals, curvature, valid, cosine)
+        _window_band(
+            depth,
+            xn,
+            yn,
+            half,
+            min_points,
+            ref,
+            bands[b, 0],
+            bands[b, 1],
+            points,
+            normals,
+            curvature,
+            valid,
+            cosine,
+        )
 
 
 # ----------------------------------------------------------------------------- radius mode
@@ -686,8 +761,9 @@ def _radius_sums(planes, radius, fx, fy, v, u0, m, s):
 
 
 @numba.njit(**_JIT)
-def _radius_band(planes, depth, xn, yn, radius, fx, fy, min_points, v0, v1,
-                 points, normals, curvature, valid, cosine):
+def _radius_band(
+    planes, depth, xn, yn, radius, fx, fy, min_points, v0, v1, points, normals, curvature, valid, cosine
+):
     """Radius-mode geometry of rows [v0, v1), a chunk of pixels at a time."""
     width = depth.shape[1]
     scratch = np.empty(_SCRATCH_ROWS * _CHUNK)
@@ -703,11 +779,27 @@ def _radius_band(planes, depth, xn, yn, radius, fx, fy, min_points, v0, v1,
 
 
 @numba.njit(**_JIT, parallel=True)
-def _radius_bands(planes, depth, xn, yn, radius, fx, fy, min_points, bands,
-                  points, normals, curvature, valid, cosine):
+def _radius_bands(
+    planes, depth, xn, yn, radius, fx, fy, min_points, bands, points, normals, curvature, valid, cosine
+):
     for b in numba.prange(bands.shape[0]):
-        _radius_band(planes, depth, xn, yn, radius, fx, fy, min_points, bands[b, 0], bands[b, 1],
-                     points, normals, curvature, valid, cosine)
+        _radius_band(
+            planes,
+            depth,
+            xn,
+            yn,
+            radius,
+            fx,
+            fy,
+            min_points,
+            bands[b, 0],
+            bands[b, 1],
+            points,
+            normals,
+            curvature,
+            valid,
+            cosine,
+        )
 
 
 # ----------------------------------------------------------------------------- view cosine

@@ -93,8 +93,16 @@ def cosine_of_pixel(depth, xn, yn, half, min_points, ref, flat, s):
     width = depth.shape[1]
     _load_pixel(depth, xn, yn, half, ref, flat // width, flat % width, 0, s)
     a00, a01, a02, a11, a12, a22, c2, det, spread = _normalised_covariance(
-        s[0], s[_CHUNK], s[2 * _CHUNK], s[3 * _CHUNK], s[4 * _CHUNK], s[5 * _CHUNK], s[6 * _CHUNK],
-        s[7 * _CHUNK], s[8 * _CHUNK], s[9 * _CHUNK],
+        s[0],
+        s[_CHUNK],
+        s[2 * _CHUNK],
+        s[3 * _CHUNK],
+        s[4 * _CHUNK],
+        s[5 * _CHUNK],
+        s[6 * _CHUNK],
+        s[7 * _CHUNK],
+        s[8 * _CHUNK],
+        s[9 * _CHUNK],
     )
     px, py, pz = s[_PX * _CHUNK], s[_PY * _CHUNK], s[_PZ * _CHUNK]
     usable = spread & (s[0] >= min_points) & (pz > 0.0)

@@ -253,8 +253,14 @@ def describe(annotation) -> str:
     if origin is Literal:
         choices = ", ".join(repr(c) for c in typing.get_args(annotation))
         return choices if len(typing.get_args(annotation)) == 1 else f"one of {choices}"
-    names = {bool: "true or false", int: "an integer", float: "a finite number", str: "a string",
-             type(None): "none", None: "none"}
+    names = {
+        bool: "true or false",
+        int: "an integer",
+        float: "a finite number",
+        str: "a string",
+        type(None): "none",
+        None: "none",
+    }
     if annotation in names:
         return names[annotation]
     return f"a {getattr(annotation, '__name__', annotation)}"

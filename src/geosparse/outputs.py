@@ -219,7 +219,9 @@ def _check_name(output: Output) -> None:
 
 def _check_suffix(output: Output) -> None:
     if output.suffixes and not output.path.name.lower().endswith(output.suffixes):
-        raise OutputPathError(f"{output.what} {str(output.path)!r} must end with {' or '.join(output.suffixes)}")
+        raise OutputPathError(
+            f"{output.what} {str(output.path)!r} must end with {' or '.join(output.suffixes)}"
+        )
 
 
 def _check_kind(output: Output) -> None:
@@ -231,10 +233,13 @@ def _check_kind(output: Output) -> None:
             raise OutputPathError(f"{output.describe()} is a file, not a folder; give a folder name")
     elif path.is_dir():
         raise OutputPathError(
-            f"{output.describe()} is a folder; give a file name, e.g. {path / ('out' + (output.suffixes or ('',))[0])}"
+            f"{output.describe()} is a folder; give a file name, e.g. "
+            f"{path / ('out' + (output.suffixes or ('',))[0])}"
         )
     elif path.exists() and not path.is_file():
-        raise OutputPathError(f"{output.describe()} is not a regular file (a device or pipe); give a file name")
+        raise OutputPathError(
+            f"{output.describe()} is not a regular file (a device or pipe); give a file name"
+        )
 
 
 def _check_writable(output: Output) -> None:

@@ -80,9 +80,7 @@ def reliability(
     else:
         if intrinsics is None:
             raise ConfigError("reliability() of a depth map needs the camera intrinsics")
-        normals = estimate_normals(
-            depth, intrinsics, window=window, radius=radius, min_points=min_points
-        )
+        normals = estimate_normals(depth, intrinsics, window=window, radius=radius, min_points=min_points)
     score = angle_score(normals, beta)
     terms = ReliabilityTerms(curvature, distance, edges, edge_threshold, semantic)
     if terms.active:

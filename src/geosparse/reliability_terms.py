@@ -199,8 +199,11 @@ def nyu40_class_names() -> dict[int, str]:
     return {int(i): name for i, name in _nyu40_document()["class_ids"].items()}
 
 
-def table_from_class_names(class_names: Mapping[int, str], name_table: Mapping[str, float] | None = None,
-                           default: float | None = None) -> SemanticTable:
+def table_from_class_names(
+    class_names: Mapping[int, str],
+    name_table: Mapping[str, float] | None = None,
+    default: float | None = None,
+) -> SemanticTable:
     """A :class:`SemanticTable` for any label ids, through their 40-class names.
 
     ``class_names`` maps the ids of a label map to NYU 40-class names, e.g. the 894 raw NYU

@@ -42,7 +42,9 @@ def save_figure(fig: Figure, path) -> Path:
     return path
 
 
-def show_reliability(ax, score: np.ndarray, title: str = r"reliability $\cos^{\beta}\theta$", colorbar: bool = True):
+def show_reliability(
+    ax, score: np.ndarray, title: str = r"reliability $\cos^{\beta}\theta$", colorbar: bool = True
+):
     """Draw an (H, W) score in [0, 1] (bright = reliable) on ``ax``."""
     im = ax.imshow(score, cmap="inferno", vmin=0.0, vmax=1.0, interpolation="nearest")
     ax.set_title(title)
@@ -116,7 +118,9 @@ def _masked(depth: np.ndarray):
     return np.ma.masked_where(~(depth > 0), depth)
 
 
-def save_sampler_comparison_png(path, rgb: np.ndarray, score: np.ndarray, samples: dict, title: str = "") -> Path:
+def save_sampler_comparison_png(
+    path, rgb: np.ndarray, score: np.ndarray, samples: dict, title: str = ""
+) -> Path:
     """One row: the reliability map, then the RGB image with each sampler's points.
 
     ``samples`` maps a label to a :class:`~geosparse.SparseSample` (or anything with

@@ -33,29 +33,55 @@ PNG = (".png",)
 
 
 def add_depth_arguments(parser: argparse.ArgumentParser, rgb: bool = True) -> None:
-    parser.add_argument("--depth", required=True, help="depth map: 16-bit .png, .npy (metres) or NYU raw .pgm")
-    if rgb:
-        parser.add_argument("--rgb", help="colour image of the same size (for previews and image-guided samplers)")
     parser.add_argument(
-        "--intrinsics", required=True,
+        "--depth", required=True, help="depth map: 16-bit .png, .npy (metres) or NYU raw .pgm"
+    )
+    if rgb:
+        parser.add_argument(
+            "--rgb", help="colour image of the same size (for previews and image-guided samplers)"
+        )
+    parser.add_argument(
+        "--intrinsics",
+        required=True,
         help="preset (nyu, nyu-depth, nyu-crop, tum, primesense), a 3x3 matrix file, "
         "an Open3D camera JSON, or fx,fy,cx,cy",
     )
-    parser.add_argument("--depth-scale", type=float, default=None,
-                        help="units per metre of integer depth files (default 1000 = millimetres; TUM: 5000)")
-    parser.add_argument("--nonfinite-as-invalid", action="store_true",
-                        help="treat NaN/inf depth as missing instead of rejecting the file")
+    parser.add_argument(
+        "--depth-scale",
+        type=float,
+        default=None,
+        help="units per metre of integer depth files (default 1000 = millimetres; TUM: 5000)",
+    )
+    parser.add_argument(
+        "--nonfinite-as-invalid",
+        action="store_true",
+        help="treat NaN/inf depth as missing instead of rejecting the file",
+    )
 
 
 def add_normal_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--window", type=int, default=None,
-                       help=f"odd pixel window of the PCA neighbourhood (default {DEFAULT_NORMALS.window})")
-    group.add_argument("--radius", type=float, default=None, help="metric neighbourhood radius in metres instead of a window")
-    parser.add_argument("--min-points", type=int, default=None,
-                        help=f"fewest neighbours for a normal (default {DEFAULT_NORMALS.min_points})")
-    parser.add_argument("--beta", type=float, default=None,
-                        help=f"exponent of cos^beta theta (default {DEFAULT_BETA:g}, chosen by the beta sweep)")
+    group.add_argument(
+        "--window",
+        type=int,
+        default=None,
+        help=f"odd pixel window of the PCA neighbourhood (default {DEFAULT_NORMALS.window})",
+    )
+    group.add_argument(
+        "--radius", type=float, default=None, help="metric neighbourhood radius in metres instead of a window"
+    )
+    parser.add_argument(
+        "--min-points",
+        type=int,
+        default=None,
+        help=f"fewest neighbours for a normal (default {DEFAULT_NORMALS.min_points})",
+    )
+    parser.add_argument(
+        "--beta",
+        type=float,
+        default=None,
+        help=f"exponent of cos^beta theta (default {DEFAULT_BETA:g}, chosen by the beta sweep)",
+    )
 
 
 def normal_options(args: argparse.Namespace) -> dict:
@@ -91,7 +117,9 @@ def load_frame(args: argparse.Namespace, other_depths=()):
     intrinsics = Intrinsics.parse(args.intrinsics)
     intrinsics.check_image(depth.shape)
     if not (depth > 0).any():
-        raise InvalidDepthError(f"depth {args.depth} has no valid pixel (all zero); check the file and --depth-scale")
+        raise InvalidDepthError(
+            f"depth {args.depth} has no valid pixel (all zero); check the file and --depth-scale"
+        )
     return depth, rgb, intrinsics
 
 

@@ -15,23 +15,40 @@ from .common import DEPTH_SUFFIXES, PNG, command_outputs
 def add_parser(subparsers, summary: str) -> None:
     p = subparsers.add_parser("complete", help=summary, description=__doc__)
     p.add_argument("--rgb", required=True, help="colour image (PNG/JPEG)")
-    p.add_argument("--sparse", required=True,
-                   help="sparse depth of the same size, 0 = none: .npy (metres) or 16-bit .png "
-                   "(--depth-scale units)")
-    p.add_argument("--intrinsics",
-                   help="camera intrinsics, for backends that use them (preset, file or fx,fy,cx,cy)")
-    p.add_argument("--depth-scale", type=float, default=None,
-                   help="units per metre of integer depth files, in and out (default 1000 = millimetres)")
-    p.add_argument("--nonfinite-as-invalid", action="store_true",
-                   help="treat NaN/inf sparse depth as missing instead of rejecting the file")
-    p.add_argument("--backend", required=True,
-                   help="backend with options, e.g. marigold-dc:steps=50,ensemble=10 "
-                   f"({', '.join(available_backends())})")
+    p.add_argument(
+        "--sparse",
+        required=True,
+        help="sparse depth of the same size, 0 = none: .npy (metres) or 16-bit .png (--depth-scale units)",
+    )
+    p.add_argument(
+        "--intrinsics", help="camera intrinsics, for backends that use them (preset, file or fx,fy,cx,cy)"
+    )
+    p.add_argument(
+        "--depth-scale",
+        type=float,
+        default=None,
+        help="units per metre of integer depth files, in and out (default 1000 = millimetres)",
+    )
+    p.add_argument(
+        "--nonfinite-as-invalid",
+        action="store_true",
+        help="treat NaN/inf sparse depth as missing instead of rejecting the file",
+    )
+    p.add_argument(
+        "--backend",
+        required=True,
+        help="backend with options, e.g. marigold-dc:steps=50,ensemble=10 "
+        f"({', '.join(available_backends())})",
+    )
     p.add_argument("--out", required=True, help="dense depth output, .npy (metres) or .png (16-bit)")
-    p.add_argument("--uncertainty-out",
-                   help="the half-width of the backend's 68 %% predictive interval per pixel, in metres: .npy, "
-                   "or 16-bit .png (--depth-scale units); for backends that predict it (learned)")
-    p.add_argument("--preview", help="PNG with the image, the sparse points, the dense depth (and its uncertainty)")
+    p.add_argument(
+        "--uncertainty-out",
+        help="the half-width of the backend's 68 %% predictive interval per pixel, in metres: .npy, "
+        "or 16-bit .png (--depth-scale units); for backends that predict it (learned)",
+    )
+    p.add_argument(
+        "--preview", help="PNG with the image, the sparse points, the dense depth (and its uncertainty)"
+    )
     p.set_defaults(func=run)
 
 
@@ -39,8 +56,11 @@ def run(args) -> int:
     outputs = command_outputs(args, "rgb", "sparse", "intrinsics")
     out = outputs.file(args.out, "--out", DEPTH_SUFFIXES)
     preview = outputs.file(args.preview, "--preview", PNG) if args.preview else None
-    uncertainty_out = (outputs.file(args.uncertainty_out, "--uncertainty-out", DEPTH_SUFFIXES)
-                       if args.uncertainty_out else None)
+    uncertainty_out = (
+        outputs.file(args.uncertainty_out, "--uncertainty-out", DEPTH_SUFFIXES)
+        if args.uncertainty_out
+        else None
+    )
     outputs.check()
     sparse = load_depth(args.sparse, args.depth_scale, allow_nonfinite=args.nonfinite_as_invalid)
     rgb, sparse = check_inputs(load_rgb(args.rgb), sparse)
@@ -50,12 +70,16 @@ def run(args) -> int:
         intrinsics.check_image(sparse.shape)
     backend = get_backend(args.backend)
     if uncertainty_out and not hasattr(backend, "complete_with_uncertainty"):
-        raise ConfigError(f"backend {backend.name!r} predicts no uncertainty; leave out --uncertainty-out "
-                          "or use --backend learned")
+        raise ConfigError(
+            f"backend {backend.name!r} predicts no uncertainty; leave out --uncertainty-out "
+            "or use --backend learned"
+        )
     completion = complete_with_uncertainty(backend, rgb, sparse, intrinsics)
     if uncertainty_out and not completion.has_uncertainty:
-        raise ConfigError("this checkpoint has no uncertainty channel; leave out --uncertainty-out or use "
-                          "a model trained with uncertainty (the shipped one)")
+        raise ConfigError(
+            "this checkpoint has no uncertainty channel; leave out --uncertainty-out or use "
+            "a model trained with uncertainty (the shipped one)"
+        )
     dense = completion.depth
     with outputs.commit() as staged:
         save_depth(staged[out], dense, scale=args.depth_scale or 1000.0)
@@ -64,14 +88,22 @@ def run(args) -> int:
         if preview:
             save_completion_png(staged[preview], rgb, sparse, dense, backend.name, completion.half_width_68)
     bounded = f", {completion.bounded} pixels held to the output bound" if completion.bounded else ""
-    print(f"wrote {dense.shape[1]}x{dense.shape[0]} dense depth ({backend.name}, "
-          f"{np.count_nonzero(sparse)} sparse points{bounded}) to {args.out}"
-          + (f" and its 68 % interval half-width to {args.uncertainty_out}" if uncertainty_out else ""))
+    print(
+        f"wrote {dense.shape[1]}x{dense.shape[0]} dense depth ({backend.name}, "
+        f"{np.count_nonzero(sparse)} sparse points{bounded}) to {args.out}"
+        + (f" and its 68 % interval half-width to {args.uncertainty_out}" if uncertainty_out else "")
+    )
     return 0
 
 
-def save_completion_png(path, rgb: np.ndarray, sparse: np.ndarray, dense: np.ndarray, backend: str,
-                        half_width_68: np.ndarray | None = None):
+def save_completion_png(
+    path,
+    rgb: np.ndarray,
+    sparse: np.ndarray,
+    dense: np.ndarray,
+    backend: str,
+    half_width_68: np.ndarray | None = None,
+):
     """Three panels: RGB with the sparse points, sparse depth, dense depth (same colour scale,
     metres); a fourth with the 68 % interval half-width (metres) when it is given."""
     h, w = sparse.shape
@@ -85,6 +117,10 @@ def save_completion_png(path, rgb: np.ndarray, sparse: np.ndarray, dense: np.nda
     show_depth(fig.add_subplot(1, panels, 2), sparse, "sparse depth [m]", vmin, vmax)
     show_depth(fig.add_subplot(1, panels, 3), dense, f"{backend} [m]", vmin, vmax)
     if half_width_68 is not None:
-        show_error(fig.add_subplot(1, panels, 4), half_width_68, "uncertainty: 68 % half-width [m]",
-                   vmax=float(np.percentile(half_width_68, 99)))
+        show_error(
+            fig.add_subplot(1, panels, 4),
+            half_width_68,
+            "uncertainty: 68 % half-width [m]",
+            vmax=float(np.percentile(half_width_68, 99)),
+        )
     return save_figure(fig, path)

@@ -2,7 +2,8 @@
 
 Runs the evaluation on procedural scenes (no data needed) once sampling from the true depth
 (``gt``, the paper's setting) and once from a simulated Kinect's raw depth (``sensor``),
-completes them with the shipped ``learned`` network and with ``colorization``, prints both tables and the error of the sampled input values, and writes OUT/summary.md,
+completes them with the shipped ``learned`` network and with ``colorization``, prints both tables and the
+error of the sampled input values, and writes OUT/summary.md,
 OUT/scene.png and one evaluation folder per protocol (OUT/gt, OUT/sensor). Running the same
 command again resumes. Exit code 1 when some units failed, 2 on a usage error.
 """
@@ -24,8 +25,13 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument("--seed", type=seed, default=0, help="scene seed, >= 0: which rooms (default 0)")
     p.add_argument("--k", default="100,200,300,500", help="comma-separated numbers of sparse points")
     p.add_argument("--samplers", default="uniform,geometry", help="sampler specs (default uniform,geometry)")
-    p.add_argument("--backend", action="append", default=None, metavar="SPEC",
-                   help="completion backend spec, repeatable (default learned and colorization)")
+    p.add_argument(
+        "--backend",
+        action="append",
+        default=None,
+        metavar="SPEC",
+        help="completion backend spec, repeatable (default learned and colorization)",
+    )
     p.add_argument("--seeds", default="0", help="comma-separated sampling seeds per frame (default 0)")
     p.add_argument("--size", default="160x120", help="frame size WxH (default 160x120; larger is slower)")
     p.add_argument("--protocols", default="gt,sensor", help="gt, sensor or both (default gt,sensor)")

@@ -74,7 +74,9 @@ def add_dataset_arguments(p) -> None:
         "--frames",
         help="comma-separated frame ids to use; for a generated dataset (synthetic) the number of scenes",
     )
-    p.add_argument("--seed", type=seed, help="seed of a generated dataset, >= 0 (synthetic: the scenes drawn)")
+    p.add_argument(
+        "--seed", type=seed, help="seed of a generated dataset, >= 0 (synthetic: the scenes drawn)"
+    )
     p.add_argument(
         "--sample-from",
         choices=("depth", "gt"),

@@ -23,9 +23,12 @@ def add_parser(subparsers, summary: str) -> None:
     p = subparsers.add_parser("reliability", help=summary, description=__doc__)
     add_depth_arguments(p, rgb=False)
     add_normal_arguments(p)
-    p.add_argument("--terms", default="",
-                   help="optional reliability terms multiplied in, e.g. curvature=2,distance=kinect,edges=3,"
-                   "semantic=nyu40 (formulas: geosparse sample --help); default none")
+    p.add_argument(
+        "--terms",
+        default="",
+        help="optional reliability terms multiplied in, e.g. curvature=2,distance=kinect,edges=3,"
+        "semantic=nyu40 (formulas: geosparse sample --help); default none",
+    )
     p.add_argument("--labels", help="(H, W) integer class-id map, .npy or .png, for semantic=...")
     p.add_argument("--out", required=True, help="colour-mapped PNG (bright = reliable) with a colour bar")
     p.add_argument("--npy", help="also write the (H, W) float32 scores as .npy")

@@ -43,23 +43,37 @@ from .common import (
 
 
 def add_parser(subparsers, summary: str) -> None:
-    p = subparsers.add_parser("sample", help=summary, description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "sample", help=summary, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     add_depth_arguments(p)
     p.add_argument("-k", "--k", type=int, required=True, help="number of pixels to draw")
-    p.add_argument("--sampler", default=RECOMMENDED_SAMPLER,
-                   help=f"sampler name with options (default {RECOMMENDED_SAMPLER}, the best in the sampler "
-                   "study; 'geometry' is the paper's method), e.g. geometry:beta=4, stratified:weight=geometry, "
-                   "poisson-disk, mixture:lam=0.5, geometry:curvature=2,distance=kinect,edges=3 "
-                   f"(one of {', '.join(available_samplers())}; see the description above)")
-    p.add_argument("--labels", help="(H, W) integer class-id map, .npy or single-channel .png, "
-                   "for the semantic reliability term (e.g. --sampler geometry:semantic=nyu40)")
-    p.add_argument("--given", help="the frame's own sparse depth for --sampler given: .npy (metres) or "
-                   "16-bit .png (--depth-scale units), 0 = no point")
+    p.add_argument(
+        "--sampler",
+        default=RECOMMENDED_SAMPLER,
+        help=f"sampler name with options (default {RECOMMENDED_SAMPLER}, the best in the sampler "
+        "study; 'geometry' is the paper's method), e.g. geometry:beta=4, stratified:weight=geometry, "
+        "poisson-disk, mixture:lam=0.5, geometry:curvature=2,distance=kinect,edges=3 "
+        f"(one of {', '.join(available_samplers())}; see the description above)",
+    )
+    p.add_argument(
+        "--labels",
+        help="(H, W) integer class-id map, .npy or single-channel .png, "
+        "for the semantic reliability term (e.g. --sampler geometry:semantic=nyu40)",
+    )
+    p.add_argument(
+        "--given",
+        help="the frame's own sparse depth for --sampler given: .npy (metres) or "
+        "16-bit .png (--depth-scale units), 0 = no point",
+    )
     add_normal_arguments(p)
     p.add_argument("--seed", type=seed, default=None, help="random seed, >= 0 (same seed, same pixels)")
     p.add_argument("--allow-fewer", action="store_true", help="take all drawable pixels if fewer than K")
-    p.add_argument("--out", required=True, help="sparse depth output, .npy (metres) or .png (16-bit, --depth-scale units)")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="sparse depth output, .npy (metres) or .png (16-bit, --depth-scale units)",
+    )
     p.add_argument("--reliability-out", help="PNG of the sampler's per-pixel weights (geometric samplers)")
     p.add_argument("--preview", help="PNG of the RGB (or depth) with the sampled points")
     p.set_defaults(func=run)
@@ -70,7 +84,9 @@ def run(args) -> int:
         raise ConfigError(f"--given is read by --sampler given only, not {args.sampler!r}; drop one of them")
     outputs = command_outputs(args, "depth", "rgb", "intrinsics", "labels", "given")
     out = outputs.file(args.out, "--out", DEPTH_SUFFIXES)
-    weights_out = outputs.file(args.reliability_out, "--reliability-out", PNG) if args.reliability_out else None
+    weights_out = (
+        outputs.file(args.reliability_out, "--reliability-out", PNG) if args.reliability_out else None
+    )
     preview = outputs.file(args.preview, "--preview", PNG) if args.preview else None
     outputs.check()
     depth, rgb, intrinsics = load_frame(args, (args.given,))
@@ -80,8 +96,16 @@ def run(args) -> int:
         scale = depth_scale_for(args, args.given, (args.depth,))
         given = load_depth(args.given, scale, allow_nonfinite=args.nonfinite_as_invalid)
     result = sample(
-        depth, args.k, sampler=args.sampler, intrinsics=intrinsics, seed=args.seed, rgb=rgb,
-        labels=labels, given=given, allow_fewer=args.allow_fewer, **normal_options(args),
+        depth,
+        args.k,
+        sampler=args.sampler,
+        intrinsics=intrinsics,
+        seed=args.seed,
+        rgb=rgb,
+        labels=labels,
+        given=given,
+        allow_fewer=args.allow_fewer,
+        **normal_options(args),
     )
     if weights_out or preview:
         from ..viz import save_preview_png, save_reliability_png  # matplotlib, only for pictures
@@ -90,8 +114,13 @@ def run(args) -> int:
         if weights_out and result.weights is not None:
             save_reliability_png(staged[weights_out], result.weights, f"{result.sampler} weights")
         if preview:
-            save_preview_png(staged[preview], as_background(depth, rgb), result.rows, result.cols,
-                             f"{result.sampler}: {result.k} samples")
+            save_preview_png(
+                staged[preview],
+                as_background(depth, rgb),
+                result.rows,
+                result.cols,
+                f"{result.sampler}: {result.k} samples",
+            )
     if weights_out and result.weights is None:
         print(f"note: sampler {result.sampler!r} uses no weights; no reliability image written")
     print(f"wrote {result.k} samples ({result.sampler}) to {args.out}")

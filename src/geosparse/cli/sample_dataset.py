@@ -19,14 +19,23 @@ from .executor_options import add_executor_arguments, build_executor
 
 def add_parser(subparsers, summary: str) -> None:
     p = subparsers.add_parser(
-        "sample-dataset", help=summary,
+        "sample-dataset",
+        help=summary,
         description=__doc__,
     )
     add_dataset_arguments(p)
-    p.add_argument("--sampler", required=True,
-                   help="sampler spec, e.g. uniform, geometry:beta=2, poisson-disk:weight=geometry")
-    p.add_argument("--k", action="append", required=True, metavar="K",
-                   help="number of sparse points; repeat the flag or separate with commas")
+    p.add_argument(
+        "--sampler",
+        required=True,
+        help="sampler spec, e.g. uniform, geometry:beta=2, poisson-disk:weight=geometry",
+    )
+    p.add_argument(
+        "--k",
+        action="append",
+        required=True,
+        metavar="K",
+        help="number of sparse points; repeat the flag or separate with commas",
+    )
     p.add_argument("--seeds", default="0", help="comma-separated seeds (default 0)")
     p.add_argument("--out", required=True, help="output folder (completed when it holds samples)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -62,8 +71,13 @@ def run(args) -> int:
     with outputs.commit() as staged:
         result = sample_dataset(config, staged[folder], executor=executor)
     files = result.manifest["files"]
-    print(f"wrote {result.n_run} units now; {args.out} holds {len(files)} files; see {args.out}/{MANIFEST_FILE}")
+    print(
+        f"wrote {result.n_run} units now; {args.out} holds {len(files)} files; see {args.out}/{MANIFEST_FILE}"
+    )
     if result.n_failed:
-        print(f"error: {result.n_failed} units failed; see 'failed' in {args.out}/{MANIFEST_FILE}", file=sys.stderr)
+        print(
+            f"error: {result.n_failed} units failed; see 'failed' in {args.out}/{MANIFEST_FILE}",
+            file=sys.stderr,
+        )
         return EXIT_UNITS_FAILED
     return 0

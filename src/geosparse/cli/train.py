@@ -18,49 +18,100 @@ from .common import command_outputs, frame_size, seed
 
 def add_parser(subparsers, summary: str) -> None:
     p = subparsers.add_parser("train", help=summary, description=__doc__)
-    p.add_argument("--dataset", default="synthetic",
-                   help="synthetic (default; procedural rooms rendered once into the cache), nyu, "
-                   "rgbd-folder, marigold-folder, ...")
+    p.add_argument(
+        "--dataset",
+        default="synthetic",
+        help="synthetic (default; procedural rooms rendered once into the cache), nyu, "
+        "rgbd-folder, marigold-folder, ...",
+    )
     p.add_argument("--path", help="the dataset's file or folder (not for synthetic)")
-    p.add_argument("--dataset-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="another option of the dataset reader (repeatable), e.g. protocol=marigold-dc-nyu")
-    p.add_argument("--sampler", action="append", default=None, metavar="SPEC",
-                   help="sampler spec of the sparse inputs, e.g. uniform or poisson-disk:weight=geometry; "
-                   "repeat it for a mixture (each sample draws one; default uniform)")
+    p.add_argument(
+        "--dataset-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="another option of the dataset reader (repeatable), e.g. protocol=marigold-dc-nyu",
+    )
+    p.add_argument(
+        "--sampler",
+        action="append",
+        default=None,
+        metavar="SPEC",
+        help="sampler spec of the sparse inputs, e.g. uniform or poisson-disk:weight=geometry; "
+        "repeat it for a mixture (each sample draws one; default uniform)",
+    )
     p.add_argument("--k", default="100-500", help="sparse points per sample: N or LOW-HIGH (default 100-500)")
-    p.add_argument("--protocol", action="append", default=None, choices=("gt", "sensor"),
-                   help="gt: sample from the true depth; sensor: from the simulated Kinect (or the "
-                   "dataset's raw) depth; repeat for a mixture (default gt)")
+    p.add_argument(
+        "--protocol",
+        action="append",
+        default=None,
+        choices=("gt", "sensor"),
+        help="gt: sample from the true depth; sensor: from the simulated Kinect (or the "
+        "dataset's raw) depth; repeat for a mixture (default gt)",
+    )
     length = p.add_mutually_exclusive_group(required=True)
     length.add_argument("--steps", type=int, help="optimizer steps (deterministic)")
-    length.add_argument("--minutes", type=float,
-                        help="train for this many minutes (the step count then depends on the machine)")
+    length.add_argument(
+        "--minutes",
+        type=float,
+        help="train for this many minutes (the step count then depends on the machine)",
+    )
     p.add_argument("--batch", type=int, default=8, help="samples per step (default 8)")
     p.add_argument("--size", default="160x120", help="training frame size WxH (default 160x120)")
-    p.add_argument("--scales", default="1",
-                   help="synthetic scenes also rendered at these multiples of --size and cropped to it, "
-                   "K scaled by 1/scale^2, e.g. 1,2 (default 1)")
-    p.add_argument("--seed", type=seed, default=0,
-                   help="seed of the weights and of every random choice, >= 0 (default 0)")
+    p.add_argument(
+        "--scales",
+        default="1",
+        help="synthetic scenes also rendered at these multiples of --size and cropped to it, "
+        "K scaled by 1/scale^2, e.g. 1,2 (default 1)",
+    )
+    p.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="seed of the weights and of every random choice, >= 0 (default 0)",
+    )
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--out", required=True, help="output folder (resumed when it holds last.safetensors)")
     p.add_argument("--scenes", type=int, default=1000, help="synthetic training scenes (default 1000)")
-    p.add_argument("--validation-scenes", type=int, default=32,
-                   help="synthetic validation scenes, or last frames of another dataset (default 32)")
+    p.add_argument(
+        "--validation-scenes",
+        type=int,
+        default=32,
+        help="synthetic validation scenes, or last frames of another dataset (default 32)",
+    )
     p.add_argument("--validate-every", type=int, default=250, help="steps between validations (default 250)")
-    p.add_argument("--checkpoint-every", type=int, default=250,
-                   help="steps between saves of last.safetensors (default 250)")
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=250,
+        help="steps between saves of last.safetensors (default 250)",
+    )
     p.add_argument("--lr", type=float, default=2e-3, help="peak learning rate of AdamW (default 2e-3)")
-    p.add_argument("--no-photometric", action="store_true",
-                   help="the mild colour jitter of earlier models instead of the camera-like colour augmentation")
-    p.add_argument("--uncertainty-weight", type=float, default=0.1,
-                   help="weight of the uncertainty channel's Laplace NLL beside the L1 depth loss (default 0.1)")
-    p.add_argument("--prefill", choices=("linear", "nearest"), default="linear",
-                   help="the fill of the sparse map the network corrects (default linear)")
+    p.add_argument(
+        "--no-photometric",
+        action="store_true",
+        help="the mild colour jitter of earlier models instead of the camera-like colour augmentation",
+    )
+    p.add_argument(
+        "--uncertainty-weight",
+        type=float,
+        default=0.1,
+        help="weight of the uncertainty channel's Laplace NLL beside the L1 depth loss (default 0.1)",
+    )
+    p.add_argument(
+        "--prefill",
+        choices=("linear", "nearest"),
+        default="linear",
+        help="the fill of the sparse map the network corrects (default linear)",
+    )
     p.add_argument("--widths", help="network channels per halving of the image (default 16,32,64,96,128)")
-    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
-                   help="fp32 (default) or bf16 autocast of the forward pass (about 2x faster on CPUs "
-                   "with AVX512-BF16/AMX and on GPUs)")
+    p.add_argument(
+        "--precision",
+        choices=("fp32", "bf16"),
+        default="fp32",
+        help="fp32 (default) or bf16 autocast of the forward pass (about 2x faster on CPUs "
+        "with AVX512-BF16/AMX and on GPUs)",
+    )
     p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
     p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--cache", help="folder of the rendered synthetic scenes (default OUT/cache)")
@@ -98,7 +149,8 @@ def _import_learn():
         from .. import learn
     except ImportError as exc:
         raise ModelUnavailableError(
-            f"geosparse train needs torch and safetensors ({exc}); install them with: pip install 'geosparse[torch]'"
+            f"geosparse train needs torch and safetensors ({exc}); install them with: pip install "
+            "'geosparse[torch]'"
         ) from None
     return learn
 
@@ -150,8 +202,12 @@ def run(args) -> int:
     with outputs.commit():
         result = _import_learn().train(config)
     resumed = f" (resumed at step {result.resumed_from})" if result.resumed_from else ""
-    print(f"trained {result.steps} steps{resumed}; best validation MAE {result.best_val_mae:.4f} m "
-          f"at step {result.best_step}")
-    print(f"wrote {args.out}/best.safetensors, last.safetensors, train.csv, curves.png and run.json; "
-          f"use it with --backend learned:checkpoint={args.out}/best.safetensors")
+    print(
+        f"trained {result.steps} steps{resumed}; best validation MAE {result.best_val_mae:.4f} m "
+        f"at step {result.best_step}"
+    )
+    print(
+        f"wrote {args.out}/best.safetensors, last.safetensors, train.csv, curves.png and run.json; "
+        f"use it with --backend learned:checkpoint={args.out}/best.safetensors"
+    )
     return 0

@@ -85,8 +85,10 @@ class LearnedBackend:
         self.device = learn.resolve_device(options.device)
         path = shipped_checkpoint_path() if options.checkpoint is None else str(options.checkpoint)
         if options.checkpoint is None and not path.is_file():
-            raise CheckpointError(f"the shipped model {path} is missing from this installation; reinstall "
-                                  "geosparse, or pass checkpoint=PATH of a model made with 'geosparse train'")
+            raise CheckpointError(
+                f"the shipped model {path} is missing from this installation; reinstall "
+                "geosparse, or pass checkpoint=PATH of a model made with 'geosparse train'"
+            )
         self.model, self.metadata = learn.load_model(path, self.device, channels_last=True)
         self.checkpoint = str(path)
         self._learn = learn
@@ -99,9 +101,14 @@ class LearnedBackend:
         without uncertainty) and the number of pixels the output bound changed."""
         rgb, sparse = check_inputs(rgb, sparse)
         with self._learn.torch_threads(self.options.threads):
-            result = self._learn.predict_distribution(self.model, rgb, sparse, self.device,
-                                                      downscale=self.options.downscale,
-                                                      intervals=self.metadata.get("intervals"))
+            result = self._learn.predict_distribution(
+                self.model,
+                rgb,
+                sparse,
+                self.device,
+                downscale=self.options.downscale,
+                intervals=self.metadata.get("intervals"),
+            )
         return Completion(result.depth, result.half_width_68, result.half_width_95, result.bounded)
 
 

@@ -23,8 +23,14 @@ from ..errors import ConfigError, ModelUnavailableError
 from ..options import POSITIVE, Range, check_fields
 from .registry import check_inputs, register_backend
 
-__all__ = ["MarigoldDCConfig", "MarigoldDCBackend", "ModelUnavailableError", "CPUFallbackWarning",
-           "DEFAULT_CHECKPOINT", "EMPTY_TEXT_EMBEDDING_FILE"]
+__all__ = [
+    "MarigoldDCConfig",
+    "MarigoldDCBackend",
+    "ModelUnavailableError",
+    "CPUFallbackWarning",
+    "DEFAULT_CHECKPOINT",
+    "EMPTY_TEXT_EMBEDDING_FILE",
+]
 
 DEFAULT_CHECKPOINT = "prs-eth/marigold-depth-v1-0"
 #: A checkpoint directory without tokenizer and text encoder must hold the empty-prompt
@@ -35,8 +41,14 @@ INSTALL_HINT = "install it with: pip install 'geosparse[marigold]'"
 CPU_STEPS = 10
 CPU_PROCESSING_RESOLUTION = 512
 #: Values of the ``dtype`` and ``latent_dtype`` options besides "auto", and the torch dtype each names.
-DTYPES = {"bf16": "bfloat16", "bfloat16": "bfloat16", "fp16": "float16", "float16": "float16",
-          "fp32": "float32", "float32": "float32"}
+DTYPES = {
+    "bf16": "bfloat16",
+    "bfloat16": "bfloat16",
+    "fp16": "float16",
+    "float16": "float16",
+    "fp32": "float32",
+    "float32": "float32",
+}
 DtypeName = Literal["auto", "bf16", "bfloat16", "fp16", "float16", "fp32", "float32"]
 
 
@@ -146,9 +158,12 @@ def _settings_for(config: MarigoldDCConfig, device, dtype, latent_dtype, guidanc
         if config.device == "auto":
             _warn_cpu_fallback(config, dtype, reduced)
     return guidance_module.GuidanceSettings(
-        steps=steps or 50, ensemble=config.ensemble,
+        steps=steps or 50,
+        ensemble=config.ensemble,
         processing_resolution=768 if resolution is None else resolution,
-        lr_latent=float(config.lr_latent), lr_affine=float(config.lr_affine), guidance=bool(config.guidance),
+        lr_latent=float(config.lr_latent),
+        lr_affine=float(config.lr_affine),
+        guidance=bool(config.guidance),
         latent_dtype=latent_dtype,
     )
 
@@ -160,15 +175,19 @@ def _warn_cpu_fallback(config: MarigoldDCConfig, dtype, reduced: list[str]) -> N
         message += f" with {' and '.join(reduced)} (set them to override)"
     if config.ensemble > 1:
         # An option the user set is not overridden; Marigold-DC's script would use 1 here.
-        message += (f"; ensemble={config.ensemble} is kept (Marigold-DC's own script uses 1 on the CPU; "
-                    "set ensemble=1 for its setting)")
+        message += (
+            f"; ensemble={config.ensemble} is kept (Marigold-DC's own script uses 1 on the CPU; "
+            "set ensemble=1 for its setting)"
+        )
     warnings.warn(message + "; expect minutes per image", CPUFallbackWarning, stacklevel=5)
 
 
 def _torch_dtypes(torch, config: MarigoldDCConfig, device):
     """The networks' dtype and the latent's (None = the networks')."""
-    dtype, latent_dtype = (None if name.lower() == "auto" else getattr(torch, DTYPES[name.lower()])
-                           for name in (config.dtype, config.latent_dtype))
+    dtype, latent_dtype = (
+        None if name.lower() == "auto" else getattr(torch, DTYPES[name.lower()])
+        for name in (config.dtype, config.latent_dtype)
+    )
     if dtype is None:
         dtype = torch.bfloat16 if device.type == "cuda" else torch.float32
     return dtype, latent_dtype
@@ -223,11 +242,18 @@ def _prepared(pipe, device, dtype):
 
     if getattr(pipe, "empty_text_embedding", None) is None:
         if getattr(pipe, "text_encoder", None) is None or getattr(pipe, "tokenizer", None) is None:
-            raise ConfigError("the Marigold pipeline has no empty_text_embedding and no text encoder "
-                              "to make it; set pipeline.empty_text_embedding")
+            raise ConfigError(
+                "the Marigold pipeline has no empty_text_embedding and no text encoder "
+                "to make it; set pipeline.empty_text_embedding"
+            )
         with torch.no_grad():
-            ids = pipe.tokenizer("", padding="do_not_pad", max_length=pipe.tokenizer.model_max_length,
-                                 truncation=True, return_tensors="pt").input_ids
+            ids = pipe.tokenizer(
+                "",
+                padding="do_not_pad",
+                max_length=pipe.tokenizer.model_max_length,
+                truncation=True,
+                return_tensors="pt",
+            ).input_ids
             pipe.empty_text_embedding = pipe.text_encoder(ids.to(pipe.text_encoder.device))[0]
     pipe.text_encoder = pipe.tokenizer = None
     pipe = pipe.to(device=device)
@@ -269,8 +295,15 @@ class MarigoldDCBackend:
         ``intrinsics`` is not used: Marigold works on the image alone.
         """
         rgb, sparse = check_inputs(rgb, sparse)
-        return self._guidance.guided_completion(self.pipeline, rgb, sparse, self.settings,
-                                                seed=self.config.seed, device=self.device, dtype=self.dtype)
+        return self._guidance.guided_completion(
+            self.pipeline,
+            rgb,
+            sparse,
+            self.settings,
+            seed=self.config.seed,
+            device=self.device,
+            dtype=self.dtype,
+        )
 
 
 @register_backend("marigold-dc")

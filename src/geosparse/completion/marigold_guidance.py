@@ -1,4 +1,4 @@
-"""Marigold-DC guided denoising (docs/method.md, Marigold-DC), on the components of a diffusers Marigold pipeline.
+"""Marigold-DC guided denoising (docs/method.md, Marigold-DC) on a diffusers Marigold pipeline.
 
 Marigold predicts affine-invariant depth d ∈ [0, 1] by DDIM denoising of a depth latent
 conditioned on the image latent. Marigold-DC turns it into depth completion at test time: at
@@ -61,8 +61,9 @@ class GuidanceSettings:
     latent_dtype: torch.dtype | None = None
 
 
-def affine_to_metric(d: torch.Tensor, scale: torch.Tensor, shift: torch.Tensor,
-                     sparse_min: float, sparse_max: float) -> torch.Tensor:
+def affine_to_metric(
+    d: torch.Tensor, scale: torch.Tensor, shift: torch.Tensor, sparse_min: float, sparse_max: float
+) -> torch.Tensor:
     """Affine-invariant depth → metres: s²·(c_max − c_min)·d + t²·c_min.
 
     The squares keep both terms non-negative, so the output is a valid depth for any (s, t);
@@ -77,8 +78,9 @@ def guidance_loss(prediction: torch.Tensor, sparse: torch.Tensor, mask: torch.Te
     return residual.abs().mean() + residual.square().mean()
 
 
-def predicted_noise(latent: torch.Tensor, clean_latent: torch.Tensor,
-                    alpha_bar: torch.Tensor) -> torch.Tensor:
+def predicted_noise(
+    latent: torch.Tensor, clean_latent: torch.Tensor, alpha_bar: torch.Tensor
+) -> torch.Tensor:
     """The noise ε̂ implied by x_t = √ᾱ·x̂0 + √(1−ᾱ)·ε̂, whatever the model predicts (ε, v or x0)."""
     return (latent - alpha_bar.sqrt() * clean_latent) / (1 - alpha_bar).sqrt()
 
@@ -143,9 +145,16 @@ class RunState:
     optimizer: torch.optim.Adam | None
 
 
-def prepare_inputs(pipe, rgb: np.ndarray, sparse: np.ndarray, settings: GuidanceSettings, *,
-                   generator: torch.Generator, device: torch.device,
-                   dtype: torch.dtype) -> tuple[GuidanceInputs, torch.Tensor]:
+def prepare_inputs(
+    pipe,
+    rgb: np.ndarray,
+    sparse: np.ndarray,
+    settings: GuidanceSettings,
+    *,
+    generator: torch.Generator,
+    device: torch.device,
+    dtype: torch.dtype,
+) -> tuple[GuidanceInputs, torch.Tensor]:
     """The inputs of one image's runs and their initial noise, (E, 4, h, w) in the networks' dtype.
 
     The noise is drawn by ``pipe.prepare_latents`` from ``generator`` (on its device, then moved).
@@ -158,9 +167,13 @@ def prepare_inputs(pipe, rgb: np.ndarray, sparse: np.ndarray, settings: Guidance
     sparse_t = torch.from_numpy(np.ascontiguousarray(sparse, dtype=np.float32)).to(device)[None, None]
     mask = sparse_t > 0
     inputs = GuidanceInputs(
-        image_latent=image_latent[:1], text=pipe.empty_text_embedding.to(device=device, dtype=dtype),
-        sparse=sparse_t, mask=mask, sparse_min=float(sparse_t[mask].min()),
-        sparse_max=float(sparse_t[mask].max()), padding=padding,
+        image_latent=image_latent[:1],
+        text=pipe.empty_text_embedding.to(device=device, dtype=dtype),
+        sparse=sparse_t,
+        mask=mask,
+        sparse_min=float(sparse_t[mask].min()),
+        sparse_max=float(sparse_t[mask].max()),
+        padding=padding,
     )
     return inputs, noise
 
@@ -176,15 +189,23 @@ def start_run(noise: torch.Tensor, settings: GuidanceSettings, dtype: torch.dtyp
     shift = torch.ones(1, device=noise.device, requires_grad=settings.guidance)
     optimizer = None
     if settings.guidance:
-        optimizer = torch.optim.Adam([
-            {"params": [latent], "lr": settings.lr_latent},
-            {"params": [scale, shift], "lr": settings.lr_affine},
-        ])
+        optimizer = torch.optim.Adam(
+            [
+                {"params": [latent], "lr": settings.lr_latent},
+                {"params": [scale, shift], "lr": settings.lr_affine},
+            ]
+        )
     return RunState(latent, scale, shift, optimizer)
 
 
-def guided_step(pipe, inputs: GuidanceInputs, state: RunState, t: torch.Tensor,
-                settings: GuidanceSettings, dtype: torch.dtype) -> None:
+def guided_step(
+    pipe,
+    inputs: GuidanceInputs,
+    state: RunState,
+    t: torch.Tensor,
+    settings: GuidanceSettings,
+    dtype: torch.dtype,
+) -> None:
     """One DDIM step at timestep ``t``, guided unless ``settings.guidance`` is False; updates ``state``.
 
     The scheduler's timesteps must be set (``pipe.scheduler.set_timesteps``).
@@ -205,7 +226,8 @@ def guided_step(pipe, inputs: GuidanceInputs, state: RunState, t: torch.Tensor,
             alpha_bar = scheduler.alphas_cumprod.to(latent.device)[t]
             noise_norm = predicted_noise(latent, clean, alpha_bar).norm()
             grad_norm = latent.grad.norm()
-            # Marigold-DC (docs/method.md): the guidance gradient gets the scale of this step's denoising signal,
+            # Marigold-DC (docs/method.md): the guidance gradient gets the scale of this step's denoising
+            # signal,
             # which sets how much it counts in Adam's running moments against earlier steps.
             if grad_norm > 0:
                 latent.grad.mul_(noise_norm / grad_norm)
@@ -232,8 +254,9 @@ def _decode_at_input_size(pipe, clean_latent, padding, size, dtype) -> torch.Ten
     return d
 
 
-def _one_run(pipe, inputs: GuidanceInputs, noise: torch.Tensor, settings: GuidanceSettings,
-             dtype: torch.dtype) -> np.ndarray:
+def _one_run(
+    pipe, inputs: GuidanceInputs, noise: torch.Tensor, settings: GuidanceSettings, dtype: torch.dtype
+) -> np.ndarray:
     """One guided (or plain) DDIM trajectory from ``noise`` (1, 4, h, w) → (H, W) float32 metres."""
     state = start_run(noise, settings, dtype)
     pipe.scheduler.set_timesteps(settings.steps, device=noise.device)
@@ -242,9 +265,17 @@ def _one_run(pipe, inputs: GuidanceInputs, noise: torch.Tensor, settings: Guidan
     return final_depth(pipe, inputs, state, dtype)
 
 
-def guided_runs(pipe, rgb: np.ndarray, sparse: np.ndarray, settings: GuidanceSettings, *,
-                seed: int | None, device: torch.device, dtype: torch.dtype,
-                generator: torch.Generator | None = None) -> list[np.ndarray]:
+def guided_runs(
+    pipe,
+    rgb: np.ndarray,
+    sparse: np.ndarray,
+    settings: GuidanceSettings,
+    *,
+    seed: int | None,
+    device: torch.device,
+    dtype: torch.dtype,
+    generator: torch.Generator | None = None,
+) -> list[np.ndarray]:
     """The ``settings.ensemble`` Marigold-DC runs of one image, each (H, W) float32 metres.
 
     pipe : a diffusers ``MarigoldDepthPipeline`` (or an object with its ``unet``, ``vae``,
@@ -256,13 +287,25 @@ def guided_runs(pipe, rgb: np.ndarray, sparse: np.ndarray, settings: GuidanceSet
     """
     if generator is None:
         generator = noise_generator(seed, device)
-    inputs, noise = prepare_inputs(pipe, rgb, sparse, settings, generator=generator, device=device, dtype=dtype)
+    inputs, noise = prepare_inputs(
+        pipe, rgb, sparse, settings, generator=generator, device=device, dtype=dtype
+    )
     return [_one_run(pipe, inputs, noise[i : i + 1], settings, dtype) for i in range(settings.ensemble)]
 
 
-def guided_completion(pipe, rgb: np.ndarray, sparse: np.ndarray, settings: GuidanceSettings, *,
-                      seed: int | None, device: torch.device, dtype: torch.dtype,
-                      generator: torch.Generator | None = None) -> np.ndarray:
+def guided_completion(
+    pipe,
+    rgb: np.ndarray,
+    sparse: np.ndarray,
+    settings: GuidanceSettings,
+    *,
+    seed: int | None,
+    device: torch.device,
+    dtype: torch.dtype,
+    generator: torch.Generator | None = None,
+) -> np.ndarray:
     """Marigold-DC completion: the per-pixel median of :func:`guided_runs`, (H, W) float32 metres."""
-    runs = guided_runs(pipe, rgb, sparse, settings, seed=seed, device=device, dtype=dtype, generator=generator)
+    runs = guided_runs(
+        pipe, rgb, sparse, settings, seed=seed, device=device, dtype=dtype, generator=generator
+    )
     return ensemble_median(runs)

@@ -30,15 +30,25 @@ def _toy_text_model():
         vocab.write_text(json.dumps({"<|startoftext|>": 0, "<|endoftext|>": 1}))
         merges.write_text("#version: 0.2\n")
         tokenizer = CLIPTokenizer(str(vocab), str(merges), model_max_length=8)
-    encoder = CLIPTextModel(CLIPTextConfig(
-        vocab_size=2, hidden_size=EMBED_DIM, intermediate_size=2 * EMBED_DIM, num_hidden_layers=1,
-        num_attention_heads=2, max_position_embeddings=8, bos_token_id=0, eos_token_id=1, pad_token_id=1,
-    ))
+    encoder = CLIPTextModel(
+        CLIPTextConfig(
+            vocab_size=2,
+            hidden_size=EMBED_DIM,
+            intermediate_size=2 * EMBED_DIM,
+            num_hidden_layers=1,
+            num_attention_heads=2,
+            max_position_embeddings=8,
+            bos_token_id=0,
+            eos_token_id=1,
+            pad_token_id=1,
+        )
+    )
     return tokenizer, encoder
 
 
-def toy_pipeline(seed: int = 0, *, text_encoder: bool = False,
-                 decoder_gain: float = 5.0) -> MarigoldDepthPipeline:
+def toy_pipeline(
+    seed: int = 0, *, text_encoder: bool = False, decoder_gain: float = 5.0
+) -> MarigoldDepthPipeline:
     """A random-weight ``MarigoldDepthPipeline`` in float32 on the CPU (weights drawn from ``seed``).
 
     text_encoder : include a toy CLIP tokenizer and text encoder (as a real checkpoint has);
@@ -49,27 +59,49 @@ def toy_pipeline(seed: int = 0, *, text_encoder: bool = False,
     with torch.random.fork_rng():
         torch.manual_seed(seed)
         unet = UNet2DConditionModel(
-            sample_size=8, in_channels=8, out_channels=4, block_out_channels=(16, 32), layers_per_block=1,
+            sample_size=8,
+            in_channels=8,
+            out_channels=4,
+            block_out_channels=(16, 32),
+            layers_per_block=1,
             down_block_types=("CrossAttnDownBlock2D", "DownBlock2D"),
             up_block_types=("UpBlock2D", "CrossAttnUpBlock2D"),
-            cross_attention_dim=EMBED_DIM, attention_head_dim=4, norm_num_groups=8,
+            cross_attention_dim=EMBED_DIM,
+            attention_head_dim=4,
+            norm_num_groups=8,
         )
         vae = AutoencoderKL(
-            in_channels=3, out_channels=3, latent_channels=4, block_out_channels=(8, 8, 8, 8),
-            layers_per_block=1, norm_num_groups=4,
-            down_block_types=("DownEncoderBlock2D",) * 4, up_block_types=("UpDecoderBlock2D",) * 4,
+            in_channels=3,
+            out_channels=3,
+            latent_channels=4,
+            block_out_channels=(8, 8, 8, 8),
+            layers_per_block=1,
+            norm_num_groups=4,
+            down_block_types=("DownEncoderBlock2D",) * 4,
+            up_block_types=("UpDecoderBlock2D",) * 4,
         )
         with torch.no_grad():
             vae.decoder.conv_out.weight.mul_(decoder_gain)
         tokenizer, encoder = _toy_text_model() if text_encoder else (None, None)
         embedding = None if text_encoder else torch.randn(1, 2, EMBED_DIM)
     scheduler = DDIMScheduler(
-        prediction_type="v_prediction", beta_schedule="scaled_linear", beta_start=0.00085, beta_end=0.012,
-        clip_sample=False, set_alpha_to_one=False, timestep_spacing="trailing",
+        prediction_type="v_prediction",
+        beta_schedule="scaled_linear",
+        beta_start=0.00085,
+        beta_end=0.012,
+        clip_sample=False,
+        set_alpha_to_one=False,
+        timestep_spacing="trailing",
     )
     pipe = MarigoldDepthPipeline(
-        unet=unet, vae=vae, scheduler=scheduler, text_encoder=encoder, tokenizer=tokenizer,
-        prediction_type="depth", default_denoising_steps=4, default_processing_resolution=0,
+        unet=unet,
+        vae=vae,
+        scheduler=scheduler,
+        text_encoder=encoder,
+        tokenizer=tokenizer,
+        prediction_type="depth",
+        default_denoising_steps=4,
+        default_processing_resolution=0,
     )
     pipe.set_progress_bar_config(disable=True)
     pipe.empty_text_embedding = embedding

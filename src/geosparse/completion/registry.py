@@ -131,4 +131,3 @@ def check_inputs(rgb, sparse) -> tuple[np.ndarray, np.ndarray]:
     if not (sparse > 0).any():
         raise InvalidDepthError("sparse depth has no point to complete from; sample at least one pixel")
     return rgb, sparse
-

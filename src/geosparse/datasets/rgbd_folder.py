@@ -154,7 +154,12 @@ def _read_camera_file(path: Path) -> dict | None:
 
 
 def _camera_scale(value, path: Path) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value <= 0
+    ):
         raise ConfigError(
             f"{path}: depth_scale must be a positive number of depth units per metre (1000 for "
             f"millimetres, 5000 for TUM), got {value!r}"

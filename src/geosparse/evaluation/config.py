@@ -9,7 +9,14 @@ from dataclasses import asdict, dataclass, field
 from ..errors import ConfigError
 from ..options import format_spec, parse_spec
 
-__all__ = ["EvaluationConfig", "canonical_spec", "check_grid", "config_dict", "SAMPLE_SOURCES", "FIXED_SETTINGS"]
+__all__ = [
+    "EvaluationConfig",
+    "canonical_spec",
+    "check_grid",
+    "config_dict",
+    "SAMPLE_SOURCES",
+    "FIXED_SETTINGS",
+]
 
 SAMPLE_SOURCES = ("depth", "gt")
 #: Settings that change what a record means; a resumed run must keep them.
@@ -84,7 +91,8 @@ class EvaluationConfig:
         self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)
         check_grid(
             {"ks": self.ks, "samplers": self.samplers, "backends": self.backends, "seeds": self.seeds},
-            self.sample_from, self.limit,
+            self.sample_from,
+            self.limit,
         )
 
     @property

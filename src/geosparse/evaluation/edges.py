@@ -22,9 +22,22 @@ from scipy import ndimage
 
 from ..errors import ShapeMismatchError
 
-__all__ = ["edge_metrics", "EDGE_NAMES", "normalise_depth", "canny_edges", "depth_boundary_errors",
-           "discontinuities", "edge_band", "band_errors", "CANNY_SIGMA_PX", "CANNY_LOW", "CANNY_HIGH",
-           "MAX_EDGE_DISTANCE_PX", "DISCONTINUITY_REL", "BAND_RADIUS_PX"]
+__all__ = [
+    "edge_metrics",
+    "EDGE_NAMES",
+    "normalise_depth",
+    "canny_edges",
+    "depth_boundary_errors",
+    "discontinuities",
+    "edge_band",
+    "band_errors",
+    "CANNY_SIGMA_PX",
+    "CANNY_LOW",
+    "CANNY_HIGH",
+    "MAX_EDGE_DISTANCE_PX",
+    "DISCONTINUITY_REL",
+    "BAND_RADIUS_PX",
+]
 
 #: The fields of :func:`edge_metrics`.
 EDGE_NAMES = ("eps_acc", "eps_comp", "mae_edge_band", "rmse_edge_band", "mae_off_band", "rmse_off_band")
@@ -57,7 +70,9 @@ def edge_metrics(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> dict[str
     """
     pred, gt = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
     if pred.shape != gt.shape or np.shape(mask) != gt.shape:
-        raise ShapeMismatchError(f"prediction {pred.shape}, GT {gt.shape} and mask {np.shape(mask)} differ in size")
+        raise ShapeMismatchError(
+            f"prediction {pred.shape}, GT {gt.shape} and mask {np.shape(mask)} differ in size"
+        )
     mask = np.asarray(mask, dtype=bool) & (gt > 0)
     eps_acc, eps_comp = depth_boundary_errors(pred, gt, mask)
     fields = {"eps_acc": eps_acc, "eps_comp": eps_comp}
@@ -96,7 +111,8 @@ def normalise_depth(
 
 
 def _fill_index(mask: np.ndarray) -> np.ndarray | None:
-    """(2, H, W) int: (row, col) of the nearest pixel on ``mask`` of every pixel; None when ``mask`` is full."""
+    """(2, H, W) int: (row, col) of the nearest pixel on ``mask`` of every pixel; None when ``mask`` is "
+    "full."""
     if mask.all():
         return None
     return ndimage.distance_transform_edt(~mask, return_distances=False, return_indices=True)
@@ -246,7 +262,9 @@ def edge_band(edges: np.ndarray, radius: float = BAND_RADIUS_PX) -> np.ndarray:
     flags = edges.astype(np.uint8)
     band = np.zeros(edges.shape, bool)
     for half_width, half_height in rectangles.items():
-        band |= ndimage.maximum_filter(flags, size=(2 * half_height + 1, 2 * half_width + 1), mode="constant") > 0
+        band |= (
+            ndimage.maximum_filter(flags, size=(2 * half_height + 1, 2 * half_width + 1), mode="constant") > 0
+        )
     return band
 
 

@@ -28,9 +28,22 @@ from scipy import ndimage
 
 from ..errors import ConfigError, InvalidDepthError, ShapeMismatchError
 
-__all__ = ["depth_metrics", "evaluation_mask", "sample_error", "coverage", "coverage_distance", "METRIC_NAMES",
-           "MIN_PREDICTION_M", "sparsification_curves", "ause", "interval_coverage", "uncertainty_mae_ratio",
-           "calibration_metrics", "CALIBRATION_NAMES", "AUSE_STEPS"]
+__all__ = [
+    "depth_metrics",
+    "evaluation_mask",
+    "sample_error",
+    "coverage",
+    "coverage_distance",
+    "METRIC_NAMES",
+    "MIN_PREDICTION_M",
+    "sparsification_curves",
+    "ause",
+    "interval_coverage",
+    "uncertainty_mae_ratio",
+    "calibration_metrics",
+    "CALIBRATION_NAMES",
+    "AUSE_STEPS",
+]
 
 METRIC_NAMES = ("mae", "rmse", "imae", "irmse", "absrel", "delta1")
 MIN_PREDICTION_M = 1e-3
@@ -239,7 +252,7 @@ def uncertainty_mae_ratio(error, uncertainty, top: float = 0.10, bottom: float =
     error, uncertainty = _pixels(error, uncertainty=uncertainty)
     n_top, n_bottom = _share_count(top, error.size, "top"), _share_count(bottom, error.size, "bottom")
     ranked = np.abs(error)[_most_first(uncertainty)]
-    denominator = ranked[error.size - n_bottom:].mean()
+    denominator = ranked[error.size - n_bottom :].mean()
     return float(ranked[:n_top].mean() / denominator) if denominator > 0 else float("nan")
 
 

@@ -36,7 +36,10 @@ def run_evaluation(config: EvaluationConfig, out_dir, executor=None) -> Summary:
     name summary.csv, summary.md, the figures and run.json.
     """
     started = time.time()
-    with run_folder(EvaluationJob(config), config.dataset_options.get("path"), out_dir, executor) as (session, out):
+    with run_folder(EvaluationJob(config), config.dataset_options.get("path"), out_dir, executor) as (
+        session,
+        out,
+    ):
         run = evaluate_pending(config, out, session)
         executed_on = session.describe()
         session.close()  # the workers are not needed for the report
@@ -44,7 +47,9 @@ def run_evaluation(config: EvaluationConfig, out_dir, executor=None) -> Summary:
         summary = build_summary(run.records, config, frame_ids)
         summary.out_dir = out
         figures = (
-            write_figures(summary, config, run.dataset, run.frames, out / "figures") if summary.n_succeeded else []
+            write_figures(summary, config, run.dataset, run.frames, out / "figures")
+            if summary.n_succeeded
+            else []
         )
         report = OutputSet()
         files = {name: report.file(out / name, name) for name in (*TABLE_FILES, RUN_FILE)}
@@ -52,8 +57,14 @@ def run_evaluation(config: EvaluationConfig, out_dir, executor=None) -> Summary:
         with report.commit() as written:
             write_tables(summary, config, frame_ids, {name: written[files[name]] for name in TABLE_FILES})
             write_run_json(
-                written[files[RUN_FILE]], config, summary, run.records, frame_ids,
-                started=started, n_run=run.n_run, executor=executed_on,
+                written[files[RUN_FILE]],
+                config,
+                summary,
+                run.records,
+                frame_ids,
+                started=started,
+                n_run=run.n_run,
+                executor=executed_on,
             )
         summary.files = {name: out / name for name in TABLE_FILES}
         summary.files["figures"] = figures

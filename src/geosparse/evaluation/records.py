@@ -13,8 +13,14 @@ a successful one (``status: ok``) names its ``file`` and holds its size in ``byt
 
 from __future__ import annotations
 
-__all__ = ["record_problem", "sample_entry_problem", "UNIT_FIELDS", "TEXT_FIELDS", "SAMPLE_FIELDS",
-           "SAMPLE_FILE_FIELDS"]
+__all__ = [
+    "record_problem",
+    "sample_entry_problem",
+    "UNIT_FIELDS",
+    "TEXT_FIELDS",
+    "SAMPLE_FIELDS",
+    "SAMPLE_FILE_FIELDS",
+]
 
 #: The fields that name a unit, with their JSON types.
 UNIT_FIELDS = {"frame": str, "k": int, "sampler": str, "seed": int, "backend": str, "status": str}
@@ -62,5 +68,12 @@ _KIND_WORDS = {int: "an integer", str: "text", bool: "true or false"}
 
 
 def _json_type(value) -> str:
-    names = {list: "array", str: "string", bool: "boolean", type(None): "null", int: "number", float: "number"}
+    names = {
+        list: "array",
+        str: "string",
+        bool: "boolean",
+        type(None): "null",
+        int: "number",
+        float: "number",
+    }
     return names.get(type(value), type(value).__name__)

@@ -134,7 +134,9 @@ def per_frame_values(
     records: list[dict], backend: str, k: int, sampler: str, metric: str
 ) -> dict[str, float]:
     """Frame id → the metric averaged over that frame's seeds (successful records only)."""
-    return {f: float(np.mean(v)) for f, v in per_frame_seed_values(records, backend, k, sampler, metric).items()}
+    return {
+        f: float(np.mean(v)) for f, v in per_frame_seed_values(records, backend, k, sampler, metric).items()
+    }
 
 
 def build_summary(records: list[dict], config: EvaluationConfig, frame_ids: list[str]) -> Summary:
@@ -178,7 +180,11 @@ def _row(records, backend, k, sampler, metrics, n_resamples) -> dict:
         row[f"std_{metric}"] = float(values.std(ddof=1)) if values.size > 1 else math.nan
         if metric in COMPARED_METRICS:
             ci = hierarchical_bootstrap_ci(groups, n_resamples=n_resamples)
-            row[f"ci_low_{metric}"], row[f"ci_high_{metric}"], row[f"ci_note_{metric}"] = ci.low, ci.high, ci.reason
+            row[f"ci_low_{metric}"], row[f"ci_high_{metric}"], row[f"ci_note_{metric}"] = (
+                ci.low,
+                ci.high,
+                ci.reason,
+            )
     return row
 
 
@@ -191,7 +197,11 @@ def _comparison(records, backend, k, sampler, reference, metric, n_resamples) ->
     ci = hierarchical_difference_ci([a[f] for f in common], [b[f] for f in common], n_resamples=n_resamples)
     p_note = signed_rank_unavailable_reason(len(common))
     reference_mean = float(bv.mean()) if common else math.nan
-    relative = 100.0 * (float(av.mean()) - reference_mean) / reference_mean if common and reference_mean else math.nan
+    relative = (
+        100.0 * (float(av.mean()) - reference_mean) / reference_mean
+        if common and reference_mean
+        else math.nan
+    )
     return {
         "backend": backend,
         "k": k,
@@ -369,7 +379,9 @@ def _timings(records: list[dict]) -> dict:
     }
 
 
-def write_tables(summary: Summary, config: EvaluationConfig, frame_ids: list[str], paths: dict[str, Path]) -> None:
+def write_tables(
+    summary: Summary, config: EvaluationConfig, frame_ids: list[str], paths: dict[str, Path]
+) -> None:
     """Write summary.csv and summary.md of the run's frames to ``paths`` (name → path, the names of
     :data:`TABLE_FILES`; the pipeline's staged files). When no unit succeeded they say so.
     """

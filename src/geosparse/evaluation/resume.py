@@ -1,7 +1,8 @@
 """Whether an output folder's results may be resumed with a configuration.
 
 ``config.json`` records the settings that change what a record means
-(:data:`~geosparse.evaluation.config.FIXED_SETTINGS`). A rerun is compared with them as *resolved* settings: every dataset
+(:data:`~geosparse.evaluation.config.FIXED_SETTINGS`). A rerun is compared with them as *resolved* settings:
+every dataset
 option the reader takes by default is written out first, so that a run made without
 ``--protocol`` resumes with ``--protocol gt`` when ``gt`` is the reader's default, and
 ``--dataset-option width=640`` matches a run that left the width at its default of 640.

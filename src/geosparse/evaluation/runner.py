@@ -132,11 +132,14 @@ def _calibration(ctx: UnitContext) -> dict:
     if completion.has_uncertainty:
         fields.update(
             calibration_metrics(
-                completion.depth, ctx.frame.gt, completion.half_width_68, completion.half_width_95, ctx.metric_mask
+                completion.depth,
+                ctx.frame.gt,
+                completion.half_width_68,
+                completion.half_width_95,
+                ctx.metric_mask,
             )
         )
     return fields
-
 
 
 @register_measure("edges")
@@ -145,6 +148,7 @@ def _edges(ctx: UnitContext) -> dict:
     iBims-1 ``eps_acc``, ``eps_comp`` (pixels) and the MAE / RMSE in and off the band around the
     GT's discontinuities (metres); NaN (``null``) where the GT has no edge."""
     return edge_metrics(ctx.prediction, ctx.frame.gt, ctx.metric_mask)
+
 
 # ----------------------------------------------------------------------------- results file
 class ResultsStore:
@@ -156,7 +160,9 @@ class ResultsStore:
     :class:`ConfigError` with its line number; ``kind`` names what a line should be.
     """
 
-    def __init__(self, path, check: Callable[[object], str | None] | None = None, kind: str = "results record"):
+    def __init__(
+        self, path, check: Callable[[object], str | None] | None = None, kind: str = "results record"
+    ):
         self.path = Path(path)
         self.check, self.kind = check, kind
         self._drop_partial_line()
@@ -187,8 +193,7 @@ class ResultsStore:
             problem = self.check(record) if self.check else None
             if problem:
                 raise ConfigError(
-                    f"{self.path} line {number} is not a {self.kind} ({problem}); "
-                    "remove that line to resume"
+                    f"{self.path} line {number} is not a {self.kind} ({problem}); remove that line to resume"
                 )
             records.append(record)
         return records
@@ -359,7 +364,11 @@ def _failure(unit: tuple, exc: BaseException, stage: str) -> dict:
 
 
 def measure_unit(
-    frame: Frame, drawn: SparseSample, completion: Completion | np.ndarray, exclude_sampled: bool, sample_from: str
+    frame: Frame,
+    drawn: SparseSample,
+    completion: Completion | np.ndarray,
+    exclude_sampled: bool,
+    sample_from: str,
 ) -> dict:
     """Depth metrics of one completion (a :class:`Completion`, or its bare (H, W) depth) plus
     every registered measure."""
@@ -401,7 +410,9 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
             backend = unit[4]
             start = time.perf_counter()
             try:
-                completion = complete_with_uncertainty(backends[backend], frame.rgb, drawn.depth, frame.intrinsics)
+                completion = complete_with_uncertainty(
+                    backends[backend], frame.rgb, drawn.depth, frame.intrinsics
+                )
                 t_complete = time.perf_counter() - start
                 metrics = measure_unit(frame, drawn, completion, config.exclude_sampled, config.sample_from)
             except Exception as exc:

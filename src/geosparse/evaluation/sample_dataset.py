@@ -55,7 +55,14 @@ from .resume import changed_settings, read_settings
 from .runner import ResultsStore, _open, _select_frames, run_folder
 from .units import draw_unit_sample, prepare_frame
 
-__all__ = ["SampleDatasetConfig", "SampleDatasetJob", "sample_dataset", "npz_bytes", "LOG_FILE", "MANIFEST_FILE"]
+__all__ = [
+    "SampleDatasetConfig",
+    "SampleDatasetJob",
+    "sample_dataset",
+    "npz_bytes",
+    "LOG_FILE",
+    "MANIFEST_FILE",
+]
 
 LOG_FILE = "samples.jsonl"
 MANIFEST_FILE = "manifest.json"
@@ -141,8 +148,14 @@ def _entry(unit: tuple, sampler: str, **fields) -> dict:
 
 
 def _failure(unit: tuple, sampler: str, exc: BaseException, stage: str) -> dict:
-    return _entry(unit, sampler, status="failed", stage=stage, error=f"{type(exc).__name__}: {exc}",
-                  traceback=traceback.format_exc(limit=4))
+    return _entry(
+        unit,
+        sampler,
+        status="failed",
+        stage=stage,
+        error=f"{type(exc).__name__}: {exc}",
+        traceback=traceback.format_exc(limit=4),
+    )
 
 
 @dataclass
@@ -160,8 +173,14 @@ class SampleDatasetJob:
         return FrameSampler(self.config)
 
     def lost(self, unit: tuple, message: str) -> dict:
-        return _entry(unit, self.config.sampler, status="failed", stage="worker",
-                      error=f"{WorkerLostError.__name__}: {message}", traceback=None)
+        return _entry(
+            unit,
+            self.config.sampler,
+            status="failed",
+            stage="worker",
+            error=f"{WorkerLostError.__name__}: {message}",
+            traceback=None,
+        )
 
 
 class FrameSampler:
@@ -190,8 +209,17 @@ class FrameSampler:
                 yield unit, _failure(unit, config.sampler, exc, "sample")
                 continue
             data = npz_bytes(_sample_arrays(drawn, frame.id, k, seed, config.sampler))
-            yield unit, _entry(unit, config.sampler, status="ok", k_drawn=drawn.k,
-                               weights=drawn.weights is not None, npz=data)
+            yield (
+                unit,
+                _entry(
+                    unit,
+                    config.sampler,
+                    status="ok",
+                    k_drawn=drawn.k,
+                    weights=drawn.weights is not None,
+                    npz=data,
+                ),
+            )
 
 
 # ----------------------------------------------------------------------------- the run
@@ -211,7 +239,10 @@ class SampleDatasetResult:
 def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> SampleDatasetResult:
     """Write (or complete) the sparse inputs of ``config`` into ``out_dir`` (see the module doc)."""
     started = time.time()
-    with run_folder(SampleDatasetJob(config), config.dataset_options.get("path"), out_dir, executor) as (session, out):
+    with run_folder(SampleDatasetJob(config), config.dataset_options.get("path"), out_dir, executor) as (
+        session,
+        out,
+    ):
         log = ResultsStore(out / LOG_FILE, check=sample_entry_problem, kind="sample entry")
         _check_compatible(config, out, bool(log.records()))
         frames = _select_frames(_open(config), config)
@@ -219,11 +250,18 @@ def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> Sampl
         with atomic_write(out / SETTINGS_FILE) as tmp:
             tmp.write_text(json.dumps(config.fixed_settings(), indent=2, sort_keys=True) + "\n")
         done = _complete_units(log.records(), out)
-        todo = [FrameTask(pos, fid, tuple(u for u in config.units(fid) if u not in done)) for pos, fid in frames]
+        todo = [
+            FrameTask(pos, fid, tuple(u for u in config.units(fid) if u not in done)) for pos, fid in frames
+        ]
         todo = [t for t in todo if t.units]
         n_pending = sum(len(t.units) for t in todo)
-        with tqdm(total=n_pending, unit="file", disable=not config.progress, desc="sample-dataset",
-                  dynamic_ncols=True) as bar:
+        with tqdm(
+            total=n_pending,
+            unit="file",
+            disable=not config.progress,
+            desc="sample-dataset",
+            dynamic_ncols=True,
+        ) as bar:
             for entry in session.run(todo):
                 unit = (entry["frame"], entry["k"], entry["seed"])
                 if unit in done:
@@ -243,8 +281,13 @@ def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> Sampl
             "units": {"in_grid": sum(len(config.units(f)) for _, f in frames), "run_now": n_pending},
             "executor": executed_on,
         }
-        _write_together(out, {MANIFEST_FILE: json.dumps(manifest, indent=2) + "\n",
-                              RUN_FILE: json.dumps(run, indent=2, default=str) + "\n"})
+        _write_together(
+            out,
+            {
+                MANIFEST_FILE: json.dumps(manifest, indent=2) + "\n",
+                RUN_FILE: json.dumps(run, indent=2, default=str) + "\n",
+            },
+        )
         return SampleDatasetResult(manifest, n_pending, out)
 
 
@@ -298,7 +341,12 @@ def build_manifest(config: SampleDatasetConfig, frame_ids: list[str], entries: l
         if e is None:
             continue
         if e.get("status") == "ok":
-            files.append({key: e[key] for key in ("file", "frame", "k", "seed", "k_drawn", "weights", "bytes", "sha256")})
+            files.append(
+                {
+                    key: e[key]
+                    for key in ("file", "frame", "k", "seed", "k_drawn", "weights", "bytes", "sha256")
+                }
+            )
         else:
             failed.append({key: e.get(key) for key in ("frame", "k", "seed", "stage", "error")})
     return {

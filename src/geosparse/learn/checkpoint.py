@@ -65,7 +65,9 @@ class Checkpoint:
     def train_state(self) -> dict | None:
         return self.metadata.get("train_state")
 
-    def build_model(self, device: str | torch.device = "cpu", channels_last: bool = False) -> DepthCompletionNet:
+    def build_model(
+        self, device: str | torch.device = "cpu", channels_last: bool = False
+    ) -> DepthCompletionNet:
         """The network with these weights, in eval mode on ``device`` (in channels-last memory
         layout with ``channels_last``, faster on CPU with channels-last inputs)."""
         model = DepthCompletionNet(self.model_config)
@@ -120,7 +122,9 @@ def save_checkpoint(
         state = optimizer.state_dict()
         for index, values in state["state"].items():
             for name, value in values.items():
-                tensors[f"{OPTIMIZER_PREFIX}{index}.{name}"] = torch.as_tensor(value).detach().cpu().contiguous()
+                tensors[f"{OPTIMIZER_PREFIX}{index}.{name}"] = (
+                    torch.as_tensor(value).detach().cpu().contiguous()
+                )
         metadata["optimizer_param_groups"] = state["param_groups"]
     if train_state is not None:
         metadata["train_state"] = train_state
@@ -134,8 +138,10 @@ def read_checkpoint(path) -> Checkpoint:
     """Read and check a checkpoint file; raises :class:`CheckpointError` on any problem."""
     path = Path(path)
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist; give the path of a .safetensors file "
-                              "written by 'geosparse train' (or leave checkpoint out for the shipped model)")
+        raise CheckpointError(
+            f"checkpoint {path} does not exist; give the path of a .safetensors file "
+            "written by 'geosparse train' (or leave checkpoint out for the shipped model)"
+        )
     try:
         with safe_open(str(path), framework="pt") as fh:
             header = fh.metadata() or {}
@@ -145,14 +151,18 @@ def read_checkpoint(path) -> Checkpoint:
             f"checkpoint {path} is not a readable safetensors file (truncated or corrupt?): {_one_line(exc)}"
         ) from None
     metadata = _parse_metadata(path, header)
-    model_tensors = {k[len(MODEL_PREFIX):]: v for k, v in tensors.items() if k.startswith(MODEL_PREFIX)}
-    optimizer_tensors = {k[len(OPTIMIZER_PREFIX):]: v for k, v in tensors.items() if k.startswith(OPTIMIZER_PREFIX)}
+    model_tensors = {k[len(MODEL_PREFIX) :]: v for k, v in tensors.items() if k.startswith(MODEL_PREFIX)}
+    optimizer_tensors = {
+        k[len(OPTIMIZER_PREFIX) :]: v for k, v in tensors.items() if k.startswith(OPTIMIZER_PREFIX)
+    }
     checkpoint = Checkpoint(metadata, model_tensors, optimizer_tensors)
     _check_tensors(path, checkpoint)
     return checkpoint
 
 
-def load_model(path, device: str | torch.device = "cpu", channels_last: bool = False) -> tuple[DepthCompletionNet, dict]:
+def load_model(
+    path, device: str | torch.device = "cpu", channels_last: bool = False
+) -> tuple[DepthCompletionNet, dict]:
     """The checked network of a checkpoint, in eval mode on ``device``, and its metadata."""
     checkpoint = read_checkpoint(path)
     return checkpoint.build_model(device, channels_last), checkpoint.metadata
@@ -160,11 +170,15 @@ def load_model(path, device: str | torch.device = "cpu", channels_last: bool = F
 
 def _parse_metadata(path: Path, header: dict) -> dict:
     if METADATA_KEY not in header:
-        raise CheckpointError(f"checkpoint {path} has no '{METADATA_KEY}' metadata; it was not written by geosparse")
+        raise CheckpointError(
+            f"checkpoint {path} has no '{METADATA_KEY}' metadata; it was not written by geosparse"
+        )
     try:
         metadata = json.loads(header[METADATA_KEY])
     except ValueError:
-        raise CheckpointError(f"checkpoint {path} has a corrupt '{METADATA_KEY}' metadata header (not JSON)") from None
+        raise CheckpointError(
+            f"checkpoint {path} has a corrupt '{METADATA_KEY}' metadata header (not JSON)"
+        ) from None
     if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} is not a {FORMAT} checkpoint")
     if metadata.get("format_version") != FORMAT_VERSION:
@@ -182,11 +196,15 @@ def _parse_metadata(path: Path, header: dict) -> dict:
         raise CheckpointError(f"checkpoint {path} has unusable model settings: {exc}") from None
     intervals = metadata.get("intervals")
     if intervals is not None and not _usable_intervals(intervals):
-        raise CheckpointError(f"checkpoint {path} has unusable interval quantiles {intervals!r}; they must be "
-                              "finite numbers with 0 < 68 % quantile < 95 % quantile")
+        raise CheckpointError(
+            f"checkpoint {path} has unusable interval quantiles {intervals!r}; they must be "
+            "finite numbers with 0 < 68 % quantile < 95 % quantile"
+        )
     channels, fed = (metadata.get("inputs") or {}).get("channels"), list(input_channels(config))
     if channels != fed:
-        raise CheckpointError(f"checkpoint {path} expects input channels {channels}, but this geosparse feeds {fed}")
+        raise CheckpointError(
+            f"checkpoint {path} expects input channels {channels}, but this geosparse feeds {fed}"
+        )
     return metadata
 
 

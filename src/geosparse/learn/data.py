@@ -70,8 +70,12 @@ class SceneCache:
 
     def _dataset(self, count: int):
         return open_dataset(
-            "synthetic", frames=max(int(count), 1), seed=self.seed, protocol="sensor",
-            width=self.width, height=self.height,
+            "synthetic",
+            frames=max(int(count), 1),
+            seed=self.seed,
+            protocol="sensor",
+            width=self.width,
+            height=self.height,
         )
 
     def path(self, index: int) -> Path:
@@ -82,28 +86,40 @@ class SceneCache:
         dataset = self._dataset(count)
         self._check_description(dataset)
         missing = [i for i in range(count) if not self.path(i).is_file()]
-        for index in tqdm(missing, desc=f"render {self.folder.name}", unit="scene", disable=not progress,
-                          dynamic_ncols=True):
+        for index in tqdm(
+            missing, desc=f"render {self.folder.name}", unit="scene", disable=not progress, dynamic_ncols=True
+        ):
             frame = dataset[index]
             intr = frame.intrinsics
             with atomic_write(self.path(index), suffix=".npz") as tmp, open(tmp, "wb") as fh:
                 np.savez(
-                    fh, rgb=frame.rgb, gt=frame.gt, raw=frame.extra["raw"],
+                    fh,
+                    rgb=frame.rgb,
+                    gt=frame.gt,
+                    raw=frame.extra["raw"],
                     labels=frame.labels.astype(np.uint8),
                     intrinsics=np.array([intr.fx, intr.fy, intr.cx, intr.cy]),
-                    id=np.array(frame.id), scene_seed=np.array(frame.extra["scene_seed"], dtype=np.int64),
+                    id=np.array(frame.id),
+                    scene_seed=np.array(frame.extra["scene_seed"], dtype=np.int64),
                 )
 
     def _check_description(self, dataset) -> None:
         """Refuse a cache folder rendered with another sensor model (the scenes would differ)."""
-        description = {"dataset": "synthetic", "seed": self.seed, "width": self.width, "height": self.height,
-                       "sensor": asdict(dataset.sensor)}
+        description = {
+            "dataset": "synthetic",
+            "seed": self.seed,
+            "width": self.width,
+            "height": self.height,
+            "sensor": asdict(dataset.sensor),
+        }
         path = self.folder / "cache.json"
         text = json.dumps(description, indent=2, sort_keys=True) + "\n"
         if path.is_file():
             if json.loads(path.read_text()) != json.loads(text):
-                raise ConfigError(f"scene cache {self.folder} was rendered with other settings; delete it or "
-                                  "use another cache folder")
+                raise ConfigError(
+                    f"scene cache {self.folder} was rendered with other settings; delete it or "
+                    "use another cache folder"
+                )
             return
         self.folder.mkdir(parents=True, exist_ok=True)
         with atomic_write(path) as tmp:
@@ -207,8 +223,16 @@ def check_samplers(specs: Sequence[str]) -> None:
     rgb = np.zeros((size, size, 3), dtype=np.uint8)
     for spec in specs:
         SparseDepthTransform(1, spec)
-        sample(depth, 4, sampler=spec, intrinsics=intr, rng=np.random.default_rng(0), rgb=rgb, given=depth,
-               allow_fewer=True)
+        sample(
+            depth,
+            4,
+            sampler=spec,
+            intrinsics=intr,
+            rng=np.random.default_rng(0),
+            rgb=rgb,
+            given=depth,
+            allow_fewer=True,
+        )
 
 
 class TrainingTransform:
@@ -222,12 +246,23 @@ class TrainingTransform:
     :func:`~geosparse.learn.augment.photometric` and the colour dropout of
     :func:`~geosparse.learn.augment.colour_dropout`; without it, a mild colour jitter
     (brightness ×U(0.8, 1.2), contrast ×U(0.8, 1.2), per-channel gain ×U(0.9, 1.1)); padding to
-    ``multiple``; the ``prefill`` fill (``nearest`` or ``linear``) and the distance. The target ``gt`` is 0 in the padding and
+    ``multiple``; the ``prefill`` fill (``nearest`` or ``linear``) and the distance. The target ``gt`` is 0
+    in the padding and
     wherever it is unknown.
     """
 
-    def __init__(self, samplers: Sequence[str], k, size: tuple[int, int], multiple: int, *,
-                 seed: int = 0, augment: bool = True, photometric: bool = True, prefill: str = "nearest"):
+    def __init__(
+        self,
+        samplers: Sequence[str],
+        k,
+        size: tuple[int, int],
+        multiple: int,
+        *,
+        seed: int = 0,
+        augment: bool = True,
+        photometric: bool = True,
+        prefill: str = "nearest",
+    ):
         if not samplers:
             raise ConfigError("give at least one sampler")
         self.samplers = [SparseDepthTransform(k, spec, seed=seed, allow_fewer=True) for spec in samplers]

@@ -159,15 +159,22 @@ def input_warnings(height: int, width: int, points: int, factor: int) -> list[st
     if points > MAX_TRAINED_POINTS or density > MAX_DENSITY:
         low, high = TRAINED_DENSITY
         found.append(
-            f"learned: {points} sparse points ({100 * density:.1f} % of the pixels at the working resolution) "
-            f"lie far outside the {100 * low:.2f}-{100 * high:.1f} % the model was trained on; a dense or raw "
+            f"learned: {points} sparse points ({100 * density:.1f} % of the pixels at the working "
+            "resolution) "
+            f"lie far outside the {100 * low:.2f}-{100 * high:.1f} % the model was trained on; a dense or "
+            "raw "
             "depth map is better filled by the 'linear' backend"
         )
     return found
 
 
 def predict_distribution(
-    model: DepthCompletionNet, rgb: np.ndarray, sparse: np.ndarray, device="cpu", *, downscale: int | None = None,
+    model: DepthCompletionNet,
+    rgb: np.ndarray,
+    sparse: np.ndarray,
+    device="cpu",
+    *,
+    downscale: int | None = None,
     intervals: dict | None = None,
 ) -> Prediction:
     """Dense depth of one frame, bounded, with its uncertainty where the model has one.
@@ -206,19 +213,31 @@ def predict_distribution(
     half_68 = half_95 = None
     if log_scale is not None:
         scale = np.exp(log_scale)
-        q68, q95 = (LAPLACE_68, LAPLACE_95) if intervals is None else (float(intervals["68"]), float(intervals["95"]))
+        q68, q95 = (
+            (LAPLACE_68, LAPLACE_95)
+            if intervals is None
+            else (float(intervals["68"]), float(intervals["95"]))
+        )
         half_68 = (dense * np.sinh(q68 * scale)).astype(np.float32)
         half_95 = (dense * np.sinh(q95 * scale)).astype(np.float32)
     return Prediction(dense, half_68, half_95, int(outside.sum()), factor)
 
 
-def predict(model: DepthCompletionNet, rgb: np.ndarray, sparse: np.ndarray, device="cpu", *,
-            downscale: int | None = None) -> np.ndarray:
+def predict(
+    model: DepthCompletionNet,
+    rgb: np.ndarray,
+    sparse: np.ndarray,
+    device="cpu",
+    *,
+    downscale: int | None = None,
+) -> np.ndarray:
     """(H, W) float32 metres: the depth of :func:`predict_distribution`."""
     return predict_distribution(model, rgb, sparse, device, downscale=downscale).depth
 
 
-def _network(model: DepthCompletionNet, rgb: np.ndarray, sparse: np.ndarray, device) -> tuple[np.ndarray, np.ndarray | None]:
+def _network(
+    model: DepthCompletionNet, rgb: np.ndarray, sparse: np.ndarray, device
+) -> tuple[np.ndarray, np.ndarray | None]:
     """The network's depth (metres) and log Laplace scale (or None) at the frame's own size.
 
     The frame is padded right and bottom to the network's multiple and the outputs cut back;
@@ -226,8 +245,10 @@ def _network(model: DepthCompletionNet, rgb: np.ndarray, sparse: np.ndarray, dev
     """
     height, width = sparse.shape
     padded_rgb, padded_sparse = pad_frame(rgb, sparse, model.multiple)
-    inputs = {name: tensor[None].to(device).contiguous(memory_format=torch.channels_last)
-              for name, tensor in frame_inputs(padded_rgb, padded_sparse, model.config.prefill).items()}
+    inputs = {
+        name: tensor[None].to(device).contiguous(memory_format=torch.channels_last)
+        for name, tensor in frame_inputs(padded_rgb, padded_sparse, model.config.prefill).items()
+    }
     with torch.no_grad():
         depth, log_scale = model.distribution(**inputs)
     depth = depth[0, 0, :height, :width].float().cpu().numpy()

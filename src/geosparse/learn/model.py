@@ -39,8 +39,17 @@ from torch import nn
 
 from ..errors import ConfigError, ShapeMismatchError
 
-__all__ = ["ModelConfig", "DepthCompletionNet", "INPUT_CHANNELS", "ARCHITECTURE", "sparse_scale", "laplace_nll",
-           "LOG_SCALE_RANGE", "PREFILLS", "input_channels"]
+__all__ = [
+    "ModelConfig",
+    "DepthCompletionNet",
+    "INPUT_CHANNELS",
+    "ARCHITECTURE",
+    "sparse_scale",
+    "laplace_nll",
+    "LOG_SCALE_RANGE",
+    "PREFILLS",
+    "input_channels",
+]
 
 #: Name of this architecture in checkpoint metadata.
 ARCHITECTURE = "sparse-unet"
@@ -100,8 +109,12 @@ class ModelConfig:
         object.__setattr__(self, "refine", int(self.refine))
 
     def to_dict(self) -> dict:
-        return {"widths": list(self.widths), "refine": self.refine, "uncertainty": self.uncertainty,
-                "prefill": self.prefill}
+        return {
+            "widths": list(self.widths),
+            "refine": self.refine,
+            "uncertainty": self.uncertainty,
+            "prefill": self.prefill,
+        }
 
     @classmethod
     def from_dict(cls, data: dict) -> ModelConfig:
@@ -109,8 +122,12 @@ class ModelConfig:
         if unknown:
             raise ConfigError(f"unknown model settings {sorted(unknown)}")
         default = cls()
-        return cls(widths=tuple(data.get("widths", default.widths)), refine=data.get("refine", default.refine),
-                   uncertainty=data.get("uncertainty", False), prefill=data.get("prefill", "nearest"))
+        return cls(
+            widths=tuple(data.get("widths", default.widths)),
+            refine=data.get("refine", default.refine),
+            uncertainty=data.get("uncertainty", False),
+            prefill=data.get("prefill", "nearest"),
+        )
 
 
 def input_channels(config: ModelConfig) -> tuple[str, ...]:
@@ -167,8 +184,9 @@ class DepthCompletionNet(nn.Module):
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
         if self.config.uncertainty:
-            self.uncertainty = nn.Sequential(_conv(self.config.refine + 1, UNCERTAINTY_WIDTH),
-                                              nn.Conv2d(UNCERTAINTY_WIDTH, 1, 1))
+            self.uncertainty = nn.Sequential(
+                _conv(self.config.refine + 1, UNCERTAINTY_WIDTH), nn.Conv2d(UNCERTAINTY_WIDTH, 1, 1)
+            )
             nn.init.zeros_(self.uncertainty[1].weight)
             nn.init.constant_(self.uncertainty[1].bias, _INITIAL_LOG_SCALE)
 
@@ -223,7 +241,9 @@ class DepthCompletionNet(nn.Module):
         b, _, h, w = sparse.shape
         for name, tensor, channels in (("rgb", rgb, 3), ("prefill", prefill, 1), ("distance", distance, 1)):
             if tuple(tensor.shape) != (b, channels, h, w):
-                raise ShapeMismatchError(f"{name} must be ({b}, {channels}, {h}, {w}), got {tuple(tensor.shape)}")
+                raise ShapeMismatchError(
+                    f"{name} must be ({b}, {channels}, {h}, {w}), got {tuple(tensor.shape)}"
+                )
         if h % self.multiple or w % self.multiple:
             raise ShapeMismatchError(
                 f"input {w}x{h} is not a multiple of {self.multiple} on each side; pad it "

@@ -59,8 +59,17 @@ from .data import (
 )
 from .model import DepthCompletionNet, ModelConfig, laplace_nll, parameter_count, sparse_scale
 
-__all__ = ["TrainConfig", "TrainResult", "train", "learning_rate", "masked_l1", "training_loss", "validate",
-           "interval_quantiles", "resolve_device"]
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "train",
+    "learning_rate",
+    "masked_l1",
+    "training_loss",
+    "validate",
+    "interval_quantiles",
+    "resolve_device",
+]
 
 LAST, BEST = "last.safetensors", "best.safetensors"
 PRECISIONS = ("fp32", "bf16")
@@ -146,7 +155,11 @@ class TrainConfig:
         self.k = tuple(int(v) for v in self.k)
         self.size = tuple(int(v) for v in self.size)
         self.scales = tuple(self.scales)
-        if not self.scales or any(not _positive_int(v) for v in self.scales) or len(set(self.scales)) < len(self.scales):
+        if (
+            not self.scales
+            or any(not _positive_int(v) for v in self.scales)
+            or len(set(self.scales)) < len(self.scales)
+        ):
             raise ConfigError(f"scales must be distinct positive integers, got {list(self.scales)}")
         if self.scales != (1,) and self.dataset != "synthetic":
             raise ConfigError("scales other than 1 apply to the synthetic dataset only")
@@ -166,16 +179,28 @@ class TrainConfig:
             raise ConfigError(f"k must be a range low-high with 0 < low <= high, got {self.k}")
         if len(self.size) != 2 or min(self.size) < 16:
             raise ConfigError(f"size must be WIDTH x HEIGHT of at least 16 pixels each, got {self.size}")
-        for name in ("batch", "scenes", "validation_scenes", "validate_every", "checkpoint_every", "log_every"):
+        for name in (
+            "batch",
+            "scenes",
+            "validation_scenes",
+            "validate_every",
+            "checkpoint_every",
+            "log_every",
+        ):
             if not _positive_int(getattr(self, name)):
                 raise ConfigError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
         if self.seed is None or not (_positive_int(self.seed) or self.seed == 0):
             raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
-        if not (isinstance(self.uncertainty_weight, (int, float)) and math.isfinite(self.uncertainty_weight)
-                and self.uncertainty_weight >= 0):
+        if not (
+            isinstance(self.uncertainty_weight, (int, float))
+            and math.isfinite(self.uncertainty_weight)
+            and self.uncertainty_weight >= 0
+        ):
             raise ConfigError(f"uncertainty_weight must be a number >= 0, got {self.uncertainty_weight!r}")
         if self.uncertainty_weight > 0 and not self.model.uncertainty:
-            raise ConfigError("uncertainty_weight > 0 needs a model with uncertainty; set it to 0 for a model without")
+            raise ConfigError(
+                "uncertainty_weight > 0 needs a model with uncertainty; set it to 0 for a model without"
+            )
         if not (self.learning_rate > 0 and self.weight_decay >= 0):
             raise ConfigError("learning_rate must be > 0 and weight_decay >= 0")
         if not (self.workers == 0 or _positive_int(self.workers)):
@@ -235,8 +260,13 @@ def masked_l1(prediction: torch.Tensor, gt: torch.Tensor, sparse: torch.Tensor) 
     return error[valid].mean()
 
 
-def training_loss(prediction: torch.Tensor, log_scale: torch.Tensor | None, gt: torch.Tensor,
-                  sparse: torch.Tensor, uncertainty_weight: float) -> torch.Tensor:
+def training_loss(
+    prediction: torch.Tensor,
+    log_scale: torch.Tensor | None,
+    gt: torch.Tensor,
+    sparse: torch.Tensor,
+    uncertainty_weight: float,
+) -> torch.Tensor:
     """:func:`masked_l1` of the depth plus ``uncertainty_weight`` × the Laplace NLL of its
     uncertainty channel (:func:`~geosparse.learn.model.laplace_nll`), in float32."""
     loss = masked_l1(prediction.float(), gt, sparse)
@@ -277,7 +307,9 @@ def _open(config: TrainConfig) -> Sequence:
     try:
         return open_dataset(config.dataset, **config.dataset_options)
     except TypeError as exc:
-        raise ConfigError(f"dataset {config.dataset!r} does not take the options {config.dataset_options}: {exc}") from None
+        raise ConfigError(
+            f"dataset {config.dataset!r} does not take the options {config.dataset_options}: {exc}"
+        ) from None
 
 
 def scale_k_range(k: tuple[int, int], scale: int) -> tuple[int, int]:
@@ -290,7 +322,9 @@ def _parts(config: TrainConfig, frames) -> tuple[list, list, dict]:
     width, height = config.size
     if config.dataset == "synthetic":
         if config.dataset_options:
-            raise ConfigError(f"the synthetic training data takes no dataset options, got {config.dataset_options}")
+            raise ConfigError(
+                f"the synthetic training data takes no dataset options, got {config.dataset_options}"
+            )
         cache_root = Path(config.cache) if config.cache else Path(config.out) / "cache"
         train, val, sizes = [], [], []
         for scale in config.scales:
@@ -302,11 +336,15 @@ def _parts(config: TrainConfig, frames) -> tuple[list, list, dict]:
             train_cache.ensure(config.scenes, config.progress)
             val_cache.ensure(config.validation_scenes, config.progress)
             train.append((Concatenated([train_cache.frames(config.scenes, p) for p in config.protocols]), k))
-            val.append((Concatenated([val_cache.frames(config.validation_scenes, p) for p in config.protocols]), k))
+            val.append(
+                (Concatenated([val_cache.frames(config.validation_scenes, p) for p in config.protocols]), k)
+            )
             sizes.append(f"{width * scale}x{height * scale} (K {k[0]}-{k[1]} per {width}x{height} crop)")
         description = {
-            "train": f"synthetic dataset seed {TRAIN_SCENE_SEED}, frames 0..{config.scenes - 1}, at " + ", ".join(sizes),
-            "validation": f"synthetic dataset seed {VALIDATION_SCENE_SEED}, frames 0..{config.validation_scenes - 1}",
+            "train": f"synthetic dataset seed {TRAIN_SCENE_SEED}, frames 0..{config.scenes - 1}, at "
+            + ", ".join(sizes),
+            "validation": f"synthetic dataset seed {VALIDATION_SCENE_SEED}, frames "
+            "0..{config.validation_scenes - 1}",
         }
         return train, val, description
     n_val = config.validation_scenes
@@ -319,8 +357,10 @@ def _parts(config: TrainConfig, frames) -> tuple[list, list, dict]:
     val_part = _Slice(frames, len(frames) - n_val, len(frames))
     train = [(Concatenated([SampleFrom(train_part, p) for p in config.protocols]), config.k)]
     val = [(Concatenated([SampleFrom(val_part, p) for p in config.protocols]), config.k)]
-    description = {"train": f"{config.dataset} frames 0..{len(frames) - n_val - 1}",
-                   "validation": f"{config.dataset} frames {len(frames) - n_val}..{len(frames) - 1}"}
+    description = {
+        "train": f"{config.dataset} frames 0..{len(frames) - n_val - 1}",
+        "validation": f"{config.dataset} frames {len(frames) - n_val}..{len(frames) - 1}",
+    }
     return train, val, description
 
 
@@ -340,22 +380,47 @@ class _Slice(Sequence):
 def _build_data(config: TrainConfig, multiple: int, frames) -> _Data:
     prefill = config.model.prefill
     train_parts, val_parts, description = _parts(config, frames)
-    train = _Parts([
-        FrameDataset(part, TrainingTransform(config.samplers, k, config.size, multiple,
-                                             seed=_part_seed(config.seed, i), augment=config.augment,
-                                             photometric=config.photometric, prefill=prefill))
-        for i, (part, k) in enumerate(train_parts)
-    ])
+    train = _Parts(
+        [
+            FrameDataset(
+                part,
+                TrainingTransform(
+                    config.samplers,
+                    k,
+                    config.size,
+                    multiple,
+                    seed=_part_seed(config.seed, i),
+                    augment=config.augment,
+                    photometric=config.photometric,
+                    prefill=prefill,
+                ),
+            )
+            for i, (part, k) in enumerate(train_parts)
+        ]
+    )
     if len(train) < config.batch:
         raise ConfigError(f"{len(train)} training frames are fewer than one batch of {config.batch}")
-    val = _Parts([
-        FrameDataset(part, TrainingTransform(config.samplers, k, config.size, multiple,
-                                             seed=_part_seed(VALIDATION_SEED, i), augment=False,
-                                             prefill=prefill))
-        for i, (part, k) in enumerate(val_parts)
-    ])
-    validation = [_collate([val[i] for i in range(j, min(j + config.batch, len(val)))])
-                  for j in range(0, len(val), config.batch)]
+    val = _Parts(
+        [
+            FrameDataset(
+                part,
+                TrainingTransform(
+                    config.samplers,
+                    k,
+                    config.size,
+                    multiple,
+                    seed=_part_seed(VALIDATION_SEED, i),
+                    augment=False,
+                    prefill=prefill,
+                ),
+            )
+            for i, (part, k) in enumerate(val_parts)
+        ]
+    )
+    validation = [
+        _collate([val[i] for i in range(j, min(j + config.batch, len(val)))])
+        for j in range(0, len(val), config.batch)
+    ]
     return _Data(train, validation, description)
 
 
@@ -385,11 +450,16 @@ def _batches(data: _Data, config: TrainConfig, start_step: int) -> Iterator[tupl
     epoch, position = divmod(start_step, per_epoch)
     while True:
         order = epoch_order(config.seed, epoch, count)
-        batches = [order[j * config.batch : (j + 1) * config.batch].tolist() for j in range(position, per_epoch)]
+        batches = [
+            order[j * config.batch : (j + 1) * config.batch].tolist() for j in range(position, per_epoch)
+        ]
         data.train.set_epoch(epoch)  # the loader's workers copy the dataset when it starts
         loader = DataLoader(
-            data.train, batch_sampler=batches, num_workers=config.workers,
-            worker_init_fn=_ignore_sigint if config.workers else None, collate_fn=_collate,
+            data.train,
+            batch_sampler=batches,
+            num_workers=config.workers,
+            worker_init_fn=_ignore_sigint if config.workers else None,
+            collate_fn=_collate,
         )
         for batch in loader:
             yield epoch, batch
@@ -415,8 +485,10 @@ def validate(model: DepthCompletionNet, batches: list[dict], device: torch.devic
 
 
 def _inputs(batch: dict, device: torch.device) -> dict:
-    return {name: batch[name].to(device).contiguous(memory_format=torch.channels_last)
-            for name in ("rgb", "sparse", "prefill", "distance")}
+    return {
+        name: batch[name].to(device).contiguous(memory_format=torch.channels_last)
+        for name in ("rgb", "sparse", "prefill", "distance")
+    }
 
 
 # ----------------------------------------------------------------------------- the run
@@ -436,8 +508,13 @@ class _State:
     @classmethod
     def from_dict(cls, data: dict) -> _State:
         best = data.get("best_val_mae")
-        return cls(int(data["step"]), float(data["elapsed_s"]), math.inf if best is None else float(best),
-                   data.get("best_step"), list(data.get("history", [])))
+        return cls(
+            int(data["step"]),
+            float(data["elapsed_s"]),
+            math.inf if best is None else float(best),
+            data.get("best_step"),
+            list(data.get("history", [])),
+        )
 
 
 class _Interrupt:
@@ -454,7 +531,9 @@ class _Interrupt:
 
     def _handle(self, signum, frame):
         self.requested = True
-        signal.signal(signal.SIGINT, self._previous or signal.default_int_handler)  # a second one stops at once
+        signal.signal(
+            signal.SIGINT, self._previous or signal.default_int_handler
+        )  # a second one stops at once
 
     def __exit__(self, *exc):
         if self._previous is not None:
@@ -490,14 +569,20 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
         torch.manual_seed(config.seed)
         model = DepthCompletionNet(config.model)
     model.to(device, memory_format=torch.channels_last).train()
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    optimizer = torch.optim.AdamW(
+        model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
+    )
     state = _State()
     if (out / LAST).is_file():
         state = _resume(out / LAST, config, model, optimizer, device)
     resumed_from = state.step
     files = {name: out / name for name in (LAST, BEST, "train.csv", "curves.png", "run.json")}
     if _finished(config, state):
-        if config.model.uncertainty and (out / BEST).is_file() and "intervals" not in read_checkpoint(out / BEST).metadata:
+        if (
+            config.model.uncertainty
+            and (out / BEST).is_file()
+            and "intervals" not in read_checkpoint(out / BEST).metadata
+        ):
             _calibrate_best(out / BEST, _build_data(config, model.multiple, frames).validation, device)
         return TrainResult(out, state.step, state.best_val_mae, state.best_step, resumed_from, files)
     data = _build_data(config, model.multiple, frames)
@@ -505,8 +590,14 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
     _write_json(out / "run.json", {**run_info, "status": "running", "resumed_from_step": resumed_from})
     training = {key: run_info[key] for key in ("command", "settings", "data", "versions", "machine")}
     total = config.steps
-    bar = tqdm(total=total, initial=state.step if total else 0, desc="train", unit="step",
-               disable=not config.progress, dynamic_ncols=True)
+    bar = tqdm(
+        total=total,
+        initial=state.step if total else 0,
+        desc="train",
+        unit="step",
+        disable=not config.progress,
+        dynamic_ncols=True,
+    )
     losses, interval_start, interval_samples = [], time.perf_counter(), 0
     step_clock = time.perf_counter()
     status = "finished"
@@ -520,8 +611,9 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
                 inputs = _inputs(batch, device)
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.precision == "bf16"):
                     prediction, log_scale = model.distribution(**inputs)
-                loss = training_loss(prediction, log_scale, batch["gt"].to(device), inputs["sparse"],
-                                     config.uncertainty_weight)
+                loss = training_loss(
+                    prediction, log_scale, batch["gt"].to(device), inputs["sparse"], config.uncertainty_weight
+                )
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
@@ -543,8 +635,16 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
                     row["val_mae"], row["val_rmse"] = validate(model, data.validation, device)
                     if row["val_mae"] < state.best_val_mae:
                         state.best_val_mae, state.best_step = row["val_mae"], state.step
-                        save_checkpoint(out / BEST, model, training={
-                            **training, "step": state.step, "val_mae": row["val_mae"], "val_rmse": row["val_rmse"]})
+                        save_checkpoint(
+                            out / BEST,
+                            model,
+                            training={
+                                **training,
+                                "step": state.step,
+                                "val_mae": row["val_mae"],
+                                "val_rmse": row["val_rmse"],
+                            },
+                        )
                     bar.set_postfix(loss=f"{row['loss']:.4f}", val_mae=f"{row['val_mae']:.4f}")
                     step_clock = time.perf_counter()  # validation is neither training time nor throughput
                     interval_start += step_clock - validation_start
@@ -572,12 +672,21 @@ def _run(config: TrainConfig, out: Path, device: torch.device, on_step, frames) 
         if status == "interrupted" and (out / LAST).is_file():
             state = _State.from_dict(read_checkpoint(out / LAST).train_state)
         _write_curves(out / "curves.png", state.history)
-        _write_json(out / "run.json", {
-            **run_info, "status": status, "resumed_from_step": resumed_from, "steps_done": state.step,
-            "train_seconds": state.elapsed_s, "wall_seconds_this_call": time.time() - started,
-            "samples_per_s": _mean_rate(state.history), "best_val_mae": state.to_dict()["best_val_mae"],
-            "best_step": state.best_step, "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        })
+        _write_json(
+            out / "run.json",
+            {
+                **run_info,
+                "status": status,
+                "resumed_from_step": resumed_from,
+                "steps_done": state.step,
+                "train_seconds": state.elapsed_s,
+                "wall_seconds_this_call": time.time() - started,
+                "samples_per_s": _mean_rate(state.history),
+                "best_val_mae": state.to_dict()["best_val_mae"],
+                "best_step": state.best_step,
+                "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            },
+        )
     return TrainResult(out, state.step, state.best_val_mae, state.best_step, resumed_from, files)
 
 
@@ -619,8 +728,13 @@ def _finished(config: TrainConfig, state: _State) -> bool:
 
 
 def _save_last(path: Path, model, optimizer, state: _State, config: TrainConfig, training: dict) -> None:
-    save_checkpoint(path, model, optimizer=optimizer, training={**training, "step": state.step},
-                    train_state={**state.to_dict(), "settings": config.settings()})
+    save_checkpoint(
+        path,
+        model,
+        optimizer=optimizer,
+        training={**training, "step": state.step},
+        train_state={**state.to_dict(), "settings": config.settings()},
+    )
 
 
 def _resume(path: Path, config: TrainConfig, model, optimizer, device) -> _State:
@@ -635,8 +749,10 @@ def _resume(path: Path, config: TrainConfig, model, optimizer, device) -> _State
     changed = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
     if changed:
         details = "; ".join(f"{k}: was {stored.get(k)!r}, now {wanted.get(k)!r}" for k in changed[:4])
-        raise ConfigError(f"{path.parent} holds a run with other settings ({details}); "
-                          "use another --out, or the original settings to resume")
+        raise ConfigError(
+            f"{path.parent} holds a run with other settings ({details}); "
+            "use another --out, or the original settings to resume"
+        )
     model.load_state_dict(checkpoint.model_tensors)
     model.to(device, memory_format=torch.channels_last)
     groups = checkpoint.metadata.get("optimizer_param_groups")
@@ -659,9 +775,13 @@ def _run_info(config: TrainConfig, data: _Data, model, started: float) -> dict:
         "data": data.description,
         "parameters": parameter_count(model),
         "versions": _versions(),
-        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                    "cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                    "device": config.device},
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "torch_threads": torch.get_num_threads(),
+            "device": config.device,
+        },
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
     }
 

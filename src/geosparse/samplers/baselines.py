@@ -101,8 +101,13 @@ def mixture_weights(valid: np.ndarray, score: np.ndarray | None, lam: float) -> 
 
 
 @register_sampler("mixture")
-def _mixture(request: SampleRequest, rng: np.random.Generator, *, lam: Lambda = 0.5,
-             **geometry_options: Unpack[ReliabilityOptions]):
+def _mixture(
+    request: SampleRequest,
+    rng: np.random.Generator,
+    *,
+    lam: Lambda = 0.5,
+    **geometry_options: Unpack[ReliabilityOptions],
+):
     """Draws ∝ (1 − λ)·uniform + λ·reliability; λ = 0 needs no intrinsics."""
     if not request.valid.any():
         request.checked_k(0)

@@ -1,7 +1,8 @@
 """Random orders of indices: successive weighted draws without replacement, and uniform draws.
 
 Every weighted sampler draws ∝ weight through :func:`.urn.successive_draws` (these functions
-wrap it; the stratified cells and the Poisson-disk cover call the urn from their kernels), so the law of docs/method.md, The sampler is written once: index i comes first with
+wrap it; the stratified cells and the Poisson-disk cover call the urn from their kernels), so the law of
+docs/method.md, The sampler is written once: index i comes first with
 probability w_i / Σ w, and each later position takes one of the indices not yet drawn with
 probability ∝ its weight. Indices of weight 0 are never drawn.
 

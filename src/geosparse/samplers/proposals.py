@@ -30,7 +30,14 @@ from ..normals_at import cosines_at, window_geometry
 from ..reliability import DEFAULT_BETA
 from . import urn
 
-__all__ = ["PROPOSAL_BUDGET", "CELL_PATIENCE", "proposal_draws", "window_options", "count_positive", "draw_in_cells"]
+__all__ = [
+    "PROPOSAL_BUDGET",
+    "CELL_PATIENCE",
+    "proposal_draws",
+    "window_options",
+    "count_positive",
+    "draw_in_cells",
+]
 
 #: Proposals per pixel of the image after which the caller takes the whole map instead: a
 #: proposal's k²-point sum costs several times a pixel of the whole-image pass.
@@ -52,7 +59,9 @@ def window_options(request, options: dict) -> dict | None:
         return None
     window = options.get("window", DEFAULT_NORMALS.window)
     min_points = options.get("min_points", DEFAULT_NORMALS.min_points)
-    if request.normals is not None and request.normals.options == NormalOptions(window=window, min_points=min_points):
+    if request.normals is not None and request.normals.options == NormalOptions(
+        window=window, min_points=min_points
+    ):
         return None  # the normals given are used, as request.surface_normals() would
     return {"beta": float(options.get("beta", DEFAULT_BETA)), "window": window, "min_points": min_points}
 
@@ -126,8 +135,9 @@ def _cell(row_edges, col_edges, c):
 
 
 @numba.njit(cache=True)
-def count_positive(depth, xn, yn, half, min_points, ref, beta, row_edges, col_edges, least,
-                   cursor, found, cache, budget):
+def count_positive(
+    depth, xn, yn, half, min_points, ref, beta, row_edges, col_edges, least, cursor, found, cache, budget
+):
     """Raise ``found[c]`` to ``least`` pixels of positive reliability in every cell c, or to all
     of them: pixels with depth are scored in the cell's raster order from ``cursor[c]`` on
     (``cursor[c]`` = the cell's size when every pixel has been looked at). Returns the pixels
@@ -162,8 +172,9 @@ def count_positive(depth, xn, yn, half, min_points, ref, beta, row_edges, col_ed
 
 
 @numba.njit(cache=True)
-def draw_in_cells(depth, xn, yn, half, min_points, ref, beta, row_edges, col_edges, quota, cache,
-                  patience, rng):
+def draw_in_cells(
+    depth, xn, yn, half, min_points, ref, beta, row_edges, col_edges, quota, cache, patience, rng
+):
     """(Σ quota,) int64 flat indices: ``quota[c]`` successive draws ∝ cos^β θ among the pixels
     of every cell c, by rejection from uniform proposals inside the cell (``cache`` holds the
     scores known so far, −1 for unknown); a cell that needs more than ``patience`` proposals a
@@ -199,16 +210,33 @@ def draw_in_cells(depth, xn, yn, half, min_points, ref, beta, row_edges, col_edg
                 count += 1
                 left[c] -= 1
             if left[c] > 0 and tries[c] > patience * quota[c]:
-                count = _draw_whole_cell(depth, xn, yn, half, min_points, ref, beta, row_edges, col_edges,
-                                         c, left[c], cache, taken, chosen, count, rng)
+                count = _draw_whole_cell(
+                    depth,
+                    xn,
+                    yn,
+                    half,
+                    min_points,
+                    ref,
+                    beta,
+                    row_edges,
+                    col_edges,
+                    c,
+                    left[c],
+                    cache,
+                    taken,
+                    chosen,
+                    count,
+                    rng,
+                )
                 left[c] = 0
         active = active[left[active] > 0]
     return chosen[:count]
 
 
 @numba.njit(cache=True)
-def _draw_whole_cell(depth, xn, yn, half, min_points, ref, beta, row_edges, col_edges, c, k, cache,
-                     taken, chosen, count, rng):
+def _draw_whole_cell(
+    depth, xn, yn, half, min_points, ref, beta, row_edges, col_edges, c, k, cache, taken, chosen, count, rng
+):
     """Score every pixel of cell c and append ``k`` successive draws ∝ score among those not
     taken to ``chosen`` from position ``count``; returns the new count."""
     flat_depth = depth.ravel()
@@ -221,7 +249,9 @@ def _draw_whole_cell(depth, xn, yn, half, min_points, ref, beta, row_edges, col_
         if flat_depth[flat] > 0 and cache[flat] < 0:
             unknown[m] = flat
             m += 1
-    _score(depth, xn, yn, half, min_points, ref, beta, unknown[:m], np.empty(max(m, 1), dtype=np.float32), cache)
+    _score(
+        depth, xn, yn, half, min_points, ref, beta, unknown[:m], np.empty(max(m, 1), dtype=np.float32), cache
+    )
     weights = np.zeros(size, dtype=np.float32)
     for local in range(size):
         flat = (y0 + local // cell_width) * width + x0 + local % cell_width

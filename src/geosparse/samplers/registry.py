@@ -112,13 +112,18 @@ class SampleRequest:
             return self.normals
         if options not in self._cache:
             if self.intrinsics is None:
-                given = "" if self.normals is None else (
-                    f"; the normals given were estimated with {self.normals.options}, not {options}"
+                given = (
+                    ""
+                    if self.normals is None
+                    else (f"; the normals given were estimated with {self.normals.options}, not {options}")
                 )
                 raise ConfigError(f"this sampler needs camera intrinsics (intrinsics=...){given}")
             self._cache[options] = estimate_normals(
-                self.depth, self.intrinsics,
-                window=options.window, radius=options.radius, min_points=options.min_points,
+                self.depth,
+                self.intrinsics,
+                window=options.window,
+                radius=options.radius,
+                min_points=options.min_points,
             )
         return self._cache[options]
 
@@ -249,9 +254,7 @@ def sample(
 
 def _registered(name: str) -> _Registered:
     if name not in _SAMPLERS:
-        raise UnknownNameError(
-            f"unknown sampler {name!r}; choose one of {', '.join(available_samplers())}"
-        )
+        raise UnknownNameError(f"unknown sampler {name!r}; choose one of {', '.join(available_samplers())}")
     return _SAMPLERS[name]
 
 

@@ -66,7 +66,8 @@ __all__ = [
 #: (scripts/sampler_study.py, docs/study/report.md) reliability-weighted Poisson-disk sampling had
 #: the lowest completion MAE of all samplers, 8–31% below uniform at every K, in every setting
 #: (synthetic true depth, simulated Kinect, real Kinect frames; linear and colorization backends),
-#: while the paper's ``geometry`` sampler (β = 2) was 2–48% above uniform. ``sample()`` itself keeps ``geometry``,
+#: while the paper's ``geometry`` sampler (β = 2) was 2–48% above uniform. ``sample()`` itself keeps
+#: ``geometry``,
 #: the paper's method, as its default.
 RECOMMENDED_SAMPLER = "poisson-disk:weight=geometry"
 
@@ -86,7 +87,9 @@ Weight = Literal["uniform", "geometry"]
 
 
 # ----------------------------------------------------------------------------- shared
-def pixel_weights(request: SampleRequest, weight: Weight, geometry_options: ReliabilityOptions) -> np.ndarray | None:
+def pixel_weights(
+    request: SampleRequest, weight: Weight, geometry_options: ReliabilityOptions
+) -> np.ndarray | None:
     """(H, W) float32 reliability for ``weight="geometry"``, None for ``"uniform"``."""
     if weight == "geometry":
         return geometry_weights(request, **geometry_options)
@@ -231,7 +234,9 @@ def _draw_in_cells(weights, row_edges, col_edges, quota, pick_max, rng):
     return chosen
 
 
-def stratified_indices(weights: np.ndarray, k: int, rng: np.random.Generator, pick: str = "random") -> np.ndarray:
+def stratified_indices(
+    weights: np.ndarray, k: int, rng: np.random.Generator, pick: str = "random"
+) -> np.ndarray:
     """``k`` distinct flat indices of positive ``weights``, spread over :func:`stratified_grid`.
 
     Parameters
@@ -254,7 +259,9 @@ def stratified_indices(weights: np.ndarray, k: int, rng: np.random.Generator, pi
     return rng.permutation(chosen)
 
 
-def stratified_by_proposal(request: SampleRequest, k: int, rng: np.random.Generator, window: dict) -> np.ndarray | None:
+def stratified_by_proposal(
+    request: SampleRequest, k: int, rng: np.random.Generator, window: dict
+) -> np.ndarray | None:
     """:func:`stratified_indices` ∝ cos^β θ with normals only where needed, or None when the
     whole map is needed (fewer than ``k`` drawable pixels, or a budget of scored pixels spent).
 
@@ -296,8 +303,14 @@ def stratified_by_proposal(request: SampleRequest, k: int, rng: np.random.Genera
 
 
 @register_sampler("stratified")
-def _stratified(request: SampleRequest, rng: np.random.Generator, *, weight: Weight = "uniform",
-                pick: Literal["random", "max"] = "random", **geometry_options: Unpack[ReliabilityOptions]):
+def _stratified(
+    request: SampleRequest,
+    rng: np.random.Generator,
+    *,
+    weight: Weight = "uniform",
+    pick: Literal["random", "max"] = "random",
+    **geometry_options: Unpack[ReliabilityOptions],
+):
     """K pixels spread over ≈ K equal cells; ``weight=geometry``, ``pick=max`` choose inside cells."""
     if pick == "max" and weight != "geometry":
         raise ConfigError("pick=max takes the most reliable pixel of a cell; it needs weight=geometry")
@@ -422,8 +435,9 @@ def _kept(state, envelope, score, frame, beta, i, scratch, rng) -> bool:
 
 
 @numba.njit(cache=True)
-def _relaxed_dart_throwing(envelope, score, frame, beta, width, k, r2, r2_floor, relax, shrink_least, shrink_most,
-                           rng):
+def _relaxed_dart_throwing(
+    envelope, score, frame, beta, width, k, r2, r2_floor, relax, shrink_least, shrink_most, rng
+):
     """Up to ``k`` flat indices of positive weight, pairwise ≥ √r2 apart, in acceptance order,
     and the final r². Each pixel is drawn ∝ weight among the positive ones at least √r2 from
     all accepted; with ``relax``, a maximal set of fewer than k shrinks r² (never below
@@ -533,7 +547,14 @@ def poisson_disk_indices(
 
 
 #: The frame of a throw whose weights are all known (nothing is scored).
-_NO_FRAME = (np.zeros((1, 1), np.float32), np.zeros(1, np.float32), np.zeros(1, np.float32), 0, 0, np.zeros(3))
+_NO_FRAME = (
+    np.zeros((1, 1), np.float32),
+    np.zeros(1, np.float32),
+    np.zeros(1, np.float32),
+    0,
+    0,
+    np.zeros(3),
+)
 
 
 def _throw_darts(envelope, score, frame, beta, shape, n_candidates, k, rng, min_distance):
@@ -541,7 +562,9 @@ def _throw_darts(envelope, score, frame, beta, shape, n_candidates, k, rng, min_
     (:func:`_relaxed_dart_throwing`), with the radii of N = ``n_candidates``."""
     height, width = shape
     if height * height + width * width >= 2**31:
-        raise ConfigError(f"poisson-disk keeps squared pixel distances in int32; {width}x{height} is too large")
+        raise ConfigError(
+            f"poisson-disk keeps squared pixel distances in int32; {width}x{height} is too large"
+        )
     if min_distance is not None:
         radius = check_value(min_distance, MinDistance, "min_distance")
         floor = radius
@@ -549,16 +572,27 @@ def _throw_darts(envelope, score, frame, beta, shape, n_candidates, k, rng, min_
         radius = poisson_disk_start_radius(shape, n_candidates, k)
         floor = poisson_disk_radius_bound(n_candidates, k)
     flat, r2 = _relaxed_dart_throwing(
-        envelope, score, frame, float(beta), width, int(k), radius * radius, floor * floor, min_distance is None,
-        SHRINK_LEAST, SHRINK_MOST, rng,
+        envelope,
+        score,
+        frame,
+        float(beta),
+        width,
+        int(k),
+        radius * radius,
+        floor * floor,
+        min_distance is None,
+        SHRINK_LEAST,
+        SHRINK_MOST,
+        rng,
     )
     if k == 1 and min_distance is None:
         return flat, math.hypot(height, width)  # no pair: any radius holds
     return flat, math.sqrt(r2)
 
 
-def poisson_disk_by_proposal(request: SampleRequest, k: int, rng: np.random.Generator, window: dict,
-                             min_distance: float | None = None) -> tuple[np.ndarray, float]:
+def poisson_disk_by_proposal(
+    request: SampleRequest, k: int, rng: np.random.Generator, window: dict, min_distance: float | None = None
+) -> tuple[np.ndarray, float]:
     """:func:`poisson_disk_indices` ∝ cos^β θ with normals only for the pixels drawn: every
     pixel with depth enters the urn with the bound 1 and is scored when it is drawn (kept with
     probability cos^β θ, else its weight becomes that); N of the radii = the pixels with depth.
@@ -567,13 +601,28 @@ def poisson_disk_by_proposal(request: SampleRequest, k: int, rng: np.random.Gene
     frame = window_geometry(depth, request.intrinsics, window["window"], window["min_points"])
     envelope = request.valid.astype(np.float32).ravel()
     score = np.full(depth.size, -1, dtype=np.float32)
-    return _throw_darts(envelope, score, frame, window["beta"], depth.shape, int(np.count_nonzero(envelope)), k,
-                        rng, min_distance)
+    return _throw_darts(
+        envelope,
+        score,
+        frame,
+        window["beta"],
+        depth.shape,
+        int(np.count_nonzero(envelope)),
+        k,
+        rng,
+        min_distance,
+    )
 
 
 @register_sampler("poisson-disk")
-def _poisson_disk(request: SampleRequest, rng: np.random.Generator, *, weight: Weight = "uniform",
-                  min_distance: MinDistance | None = None, **geometry_options: Unpack[ReliabilityOptions]):
+def _poisson_disk(
+    request: SampleRequest,
+    rng: np.random.Generator,
+    *,
+    weight: Weight = "uniform",
+    min_distance: MinDistance | None = None,
+    **geometry_options: Unpack[ReliabilityOptions],
+):
     """K blue-noise pixels, all pairs ≥ r apart; ``weight=geometry`` draws reliable pixels first."""
     window = window_options(request, geometry_options) if weight == "geometry" else None
     if window is not None:
@@ -593,7 +642,8 @@ def _poisson_disk(request: SampleRequest, rng: np.random.Generator, *, weight: W
     if flat.size < k and not request.allow_fewer:
         raise NotEnoughPixelsError(
             f"only {flat.size} of k={k} pixels fit at min_distance={radius:g} px; "
-            "lower min_distance, leave it out (the radius then shrinks until k fit), or pass allow_fewer=True",
+            "lower min_distance, leave it out (the radius then shrinks until k fit), or pass "
+            "allow_fewer=True",
             remedies=(Remedy("pass allow_fewer=True", "allow_fewer", "pass {flag}"),),
         )
     return flat, weights

@@ -28,7 +28,18 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["BLOCK", "GROUP", "MISSED", "EMPTY", "new_urn", "fill", "draw", "take_out", "set_weight", "successive_draws"]
+__all__ = [
+    "BLOCK",
+    "GROUP",
+    "MISSED",
+    "EMPTY",
+    "new_urn",
+    "fill",
+    "draw",
+    "take_out",
+    "set_weight",
+    "successive_draws",
+]
 
 #: Indices per block and blocks per group: 64 × 64 = 4096 indices a group, ≈ 75 groups at VGA.
 BLOCK = 64
@@ -144,7 +155,6 @@ def set_weight(urn, i: int, weight) -> None:
     urn[0][i] = weight
     refresh_blocks(urn, i // BLOCK, i // BLOCK)
     refresh_groups(urn, i // (BLOCK * GROUP), i // (BLOCK * GROUP))
-
 
 
 @numba.njit(cache=True)

@@ -88,4 +88,3 @@ def surface_texture(rng, material: int, axis: int = 0) -> Texture:
     if rng.random() < 0.5:
         return _wood(rng, axis)
     return fabric(rng, dark=False)
-

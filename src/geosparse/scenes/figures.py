@@ -27,7 +27,12 @@ _MATERIAL_COLOURS = {0: (0.8, 0.8, 0.75), 1: (0.15, 0.15, 0.15), 2: (0.35, 0.55,
 
 
 def scene_figure(
-    scene: Scene, raw: np.ndarray, *, beta: float = DEFAULT_BETA, window: int = DEFAULT_NORMALS.window, title: str | None = None
+    scene: Scene,
+    raw: np.ndarray,
+    *,
+    beta: float = DEFAULT_BETA,
+    window: int = DEFAULT_NORMALS.window,
+    title: str | None = None,
 ):
     """A matplotlib Figure of ``scene`` and its simulated raw depth ``raw`` ((H, W) m, 0 = hole)."""
     h, w = scene.shape

@@ -82,9 +82,7 @@ def _table(rng, x, y, yaw) -> list:
             r = rng.uniform(0.06, 0.12)
             mat = pick_material(rng, 0.2, 0.3)
             prims.append(
-                Sphere(
-                    np.array([px, py, height + r]), r, LABEL_IDS["object"], mat, surface_texture(rng, mat)
-                )
+                Sphere(np.array([px, py, height + r]), r, LABEL_IDS["object"], mat, surface_texture(rng, mat))
             )
         else:
             s = rng.uniform(0.1, 0.3, 3)
@@ -419,4 +417,3 @@ def _pictures(rng, room, cam_xy, yaw) -> list:
             )
         )
     return prims
-

@@ -120,7 +120,9 @@ class Cylinder:
         with np.errstate(divide="ignore", invalid="ignore"):
             t_side = (-b - np.sqrt(disc)) / (2 * a)
             z_side = o[2] + t_side * dz
-            side_ok = (disc >= 0) & (a > 0) & (t_side > MIN_HIT_DEPTH) & (z_side >= 0) & (z_side <= self.height)
+            side_ok = (
+                (disc >= 0) & (a > 0) & (t_side > MIN_HIT_DEPTH) & (z_side >= 0) & (z_side <= self.height)
+            )
             t = np.where(side_ok, t_side, np.inf)
             for z_cap in (0.0, self.height):
                 t_cap = (z_cap - o[2]) / dz

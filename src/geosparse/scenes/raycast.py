@@ -80,8 +80,6 @@ def cast_rays(
     return _surface_at_hits(primitives, best_t, best_i, origin, dirs_cam, rotation, position)
 
 
-
-
 @numba.njit(cache=True, parallel=True)
 def _nearest_plane(dirs, normals, offsets, eps):
     """Nearest front-side hit of rays (origin at 0, ``dirs`` (N, 3)) with planes ``n·x = offset``."""
@@ -97,7 +95,6 @@ def _nearest_plane(dirs, normals, offsets, eps):
                     best_t[i] = t
                     best_k[i] = k
     return best_t, best_k
-
 
 
 def _cast_planes(planes: list, ids: np.ndarray, origin_w: np.ndarray, dirs: np.ndarray):
@@ -157,4 +154,3 @@ def _surface_at_hits(primitives, t, index, origin, dirs_cam, rotation, position)
     facing = np.einsum("ij,ij->i", normals, dirs_cam) > 0
     normals[facing] *= -1
     return Hits(t, index, normals, points, material, label)
-

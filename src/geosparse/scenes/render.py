@@ -137,7 +137,6 @@ def _shade(primitives, hits: Hits, q, rotation, position, light) -> np.ndarray:
     )
 
 
-
 @numba.njit(cache=True, parallel=True)
 def _shade_kernel(albedo, points, normals, light, eye, metal):
     """Linear RGB of ambient + Lambert point light with distance falloff; Blinn–Phong on metal."""

@@ -38,7 +38,6 @@ def room_planes(size, rng: np.random.Generator) -> list[Plane]:
     ]
 
 
-
 def generate_scene(seed: int, *, width: int = 640, height: int = 480, intrinsics=None) -> Scene:
     """A random furnished room seen from inside, rendered exactly.
 

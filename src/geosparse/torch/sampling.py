@@ -159,8 +159,10 @@ def sample(
         raise UnknownNameError(f"unknown batched sampler {name!r}; choose one of {', '.join(SAMPLERS)}")
     unknown = sorted(set(options) - _OPTIONS[name])
     if unknown:
-        raise ConfigError(f"unknown options {unknown} for the batched sampler {name!r}; "
-                          f"it takes {sorted(_OPTIONS[name]) or 'none'}")
+        raise ConfigError(
+            f"unknown options {unknown} for the batched sampler {name!r}; "
+            f"it takes {sorted(_OPTIONS[name]) or 'none'}"
+        )
     if isinstance(k, bool) or int(k) != k or k <= 0:
         raise ConfigError(f"k must be a positive integer, got {k!r}")
     weight = options.pop("weight", "geometry" if name == "geometry" else "uniform")
@@ -175,8 +177,12 @@ def sample(
     depth = as_depth_batch(depth, allow_nonfinite=allow_nonfinite)
     if weight == "geometry":
         if intrinsics is None:
-            raise ConfigError(f"the {name} sampler with geometry weights needs camera intrinsics (intrinsics=...)")
-        normals = estimate_normals(depth, intrinsics, window=geometry["window"], min_points=geometry["min_points"])
+            raise ConfigError(
+                f"the {name} sampler with geometry weights needs camera intrinsics (intrinsics=...)"
+            )
+        normals = estimate_normals(
+            depth, intrinsics, window=geometry["window"], min_points=geometry["min_points"]
+        )
         weights = angle_score(normals, geometry["beta"])
     else:
         weights = None

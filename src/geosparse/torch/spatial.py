@@ -123,7 +123,9 @@ def _cell_layout(shape: tuple[int, int], k: int, device: str) -> tuple[torch.Ten
     return torch.from_numpy(table).to(device), torch.from_numpy(cell).to(device)
 
 
-def stratified_draws(weights: torch.Tensor, k: int, generator=None, parallel: bool | None = None) -> torch.Tensor:
+def stratified_draws(
+    weights: torch.Tensor, k: int, generator=None, parallel: bool | None = None
+) -> torch.Tensor:
     """(B, K) int64 flat pixel indices: the stratified sampler for every sample of a batch.
 
     weights : (B, H, W) non-negative; a pixel is drawable where its weight is > 0. Inside a
@@ -136,7 +138,10 @@ def stratified_draws(weights: torch.Tensor, k: int, generator=None, parallel: bo
     _check_available(weights, k)
     if not _use_rounds(parallel, weights):
         rngs = _numpy_generators(batch, generator, weights.device)
-        rows = [stratified_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rngs[b]) for b in range(batch)]
+        rows = [
+            stratified_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rngs[b])
+            for b in range(batch)
+        ]
         return torch.from_numpy(np.stack(rows)).to(weights.device)
     table, cell = _cell_layout((h, w), k, str(weights.device))
     flat = weights.flatten(1)
@@ -159,7 +164,9 @@ def _disk_offsets(radius: float, device) -> tuple[torch.Tensor, torch.Tensor, to
     """dy, dx (int64) and d² of every integer offset with d² < radius²."""
     reach = math.ceil(radius)
     dy, dx = torch.meshgrid(
-        torch.arange(-reach, reach + 1, device=device), torch.arange(-reach, reach + 1, device=device), indexing="ij"
+        torch.arange(-reach, reach + 1, device=device),
+        torch.arange(-reach, reach + 1, device=device),
+        indexing="ij",
     )
     d2 = dy * dy + dx * dx
     inside = d2 < radius * radius
@@ -199,8 +206,10 @@ def dart_throwing_by_keys(
     cells_h, cells_w = -(-height // side), -(-width // side)
     padded = torch.full((batch, cells_h * side, cells_w * side), torch.inf, dtype=keys.dtype, device=device)
     padded[:, :height, :width] = keys.view(batch, height, width)
-    live = padded.view(batch, cells_h, side, cells_w, side).permute(0, 1, 3, 2, 4).reshape(
-        batch, cells_h, cells_w, side * side
+    live = (
+        padded.view(batch, cells_h, side, cells_w, side)
+        .permute(0, 1, 3, 2, 4)
+        .reshape(batch, cells_h, cells_w, side * side)
     )
     # pixel coordinates of every slot of the cell layout
     slot = torch.arange(side * side, device=device)
@@ -253,13 +262,21 @@ def _stamp(live, nearest, b, y, x, r2, dy, dx, d2, side, height, width) -> None:
         pb, ty, tx = b[part, None], y[part, None] + dy, x[part, None] + dx
         ok = (ty >= 0) & (ty < height) & (tx >= 0) & (tx < width) & (d2 < r2[pb])
         pb, ty, tx, dd = pb.expand_as(ty)[ok], ty[ok], tx[ok], d2.expand_as(ty)[ok]
-        flat_live = (((pb * live.shape[1] + ty // side) * cells_w + tx // side) * side + ty % side) * side + tx % side
+        flat_live = (
+            ((pb * live.shape[1] + ty // side) * cells_w + tx // side) * side + ty % side
+        ) * side + tx % side
         live.view(-1)[flat_live] = torch.inf
-        nearest.view(-1).scatter_reduce_(0, pb * (height * width) + ty * width + tx, dd.to(nearest.dtype), "amin")
+        nearest.view(-1).scatter_reduce_(
+            0, pb * (height * width) + ty * width + tx, dd.to(nearest.dtype), "amin"
+        )
 
 
 def poisson_disk_draws(
-    weights: torch.Tensor, k: int, generator=None, min_distance: float | None = None, parallel: bool | None = None,
+    weights: torch.Tensor,
+    k: int,
+    generator=None,
+    min_distance: float | None = None,
+    parallel: bool | None = None,
     schedule_pixels: list[int] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, K) int64 flat pixel indices in acceptance order and (B,) float64 radii: the
@@ -297,7 +314,9 @@ def poisson_disk_draws(
         part_nearest = nearest[index]
         live = positive[index] & (part_nearest >= radius2[:, None])
         needed = torch.tensor([k - sum(a.numel() for a in accepted[i]) for i in todo], device=weights.device)
-        found, jammed = dart_throwing_by_keys(_keys(flat[index], live, generator), w, radius2, needed, part_nearest)
+        found, jammed = dart_throwing_by_keys(
+            _keys(flat[index], live, generator), w, radius2, needed, part_nearest
+        )
         nearest[index] = part_nearest
         next_todo = []
         for row, sample in enumerate(todo):
@@ -309,8 +328,14 @@ def poisson_disk_draws(
                     f"only {sum(a.numel() for a in accepted[sample])} of k={k} pixels of sample {sample} "
                     f"fit at min_distance={min_distance:g} px; lower min_distance or leave it out"
                 )
-            r2[sample] = _next_radius2(r2[sample], floor2[sample], sum(a.numel() for a in accepted[sample]), k,
-                                       nearest[sample], positive[sample])
+            r2[sample] = _next_radius2(
+                r2[sample],
+                floor2[sample],
+                sum(a.numel() for a in accepted[sample]),
+                k,
+                nearest[sample],
+                positive[sample],
+            )
             next_todo.append(sample)
         todo = next_todo
     indices = torch.stack([torch.cat(a) for a in accepted])
@@ -324,8 +349,9 @@ def _poisson_disk_by_kernel(weights, k, generator, min_distance, schedule):
     rngs = _numpy_generators(weights.shape[0], generator, weights.device)
     rows, radii = [], []
     for b, rng in enumerate(rngs):
-        flat, radius = poisson_disk_indices(np.ascontiguousarray(weights[b].cpu().numpy()), k, rng, min_distance,
-                                            schedule_pixels=schedule[b])
+        flat, radius = poisson_disk_indices(
+            np.ascontiguousarray(weights[b].cpu().numpy()), k, rng, min_distance, schedule_pixels=schedule[b]
+        )
         if flat.size < k:
             raise NotEnoughPixelsError(
                 f"only {flat.size} of k={k} pixels of sample {b} fit at min_distance={min_distance:g} px; "
@@ -333,11 +359,15 @@ def _poisson_disk_by_kernel(weights, k, generator, min_distance, schedule):
             )
         rows.append(flat)
         radii.append(radius)
-    return (torch.from_numpy(np.stack(rows)).to(weights.device),
-            torch.tensor(radii, dtype=torch.float64, device=weights.device))
+    return (
+        torch.from_numpy(np.stack(rows)).to(weights.device),
+        torch.tensor(radii, dtype=torch.float64, device=weights.device),
+    )
 
 
-def _next_radius2(r2: float, floor2: float, count: int, k: int, nearest: torch.Tensor, positive: torch.Tensor) -> float:
+def _next_radius2(
+    r2: float, floor2: float, count: int, k: int, nearest: torch.Tensor, positive: torch.Tensor
+) -> float:
     """The NumPy kernel's shrink after a maximal set of ``count`` < k pixels at r²."""
     factor = min(SHRINK_MOST, max(SHRINK_LEAST, math.sqrt(count / k)))
     new = max(floor2, r2 * factor * factor)

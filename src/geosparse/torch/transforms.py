@@ -29,7 +29,11 @@ from ._workers import check_numba_in_worker
 __all__ = ["SparseDepthTransform"]
 
 #: sampler options that also shape the reliability score (β, neighbourhood, optional terms)
-_RELIABILITY_OPTIONS = frozenset(inspect.signature(reliability).parameters) - {"depth", "intrinsics", "labels"}
+_RELIABILITY_OPTIONS = frozenset(inspect.signature(reliability).parameters) - {
+    "depth",
+    "intrinsics",
+    "labels",
+}
 
 
 class SparseDepthTransform:
