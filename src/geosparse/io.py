@@ -18,6 +18,7 @@ Writers go through :func:`atomic_write`, so a failed run never leaves a half-wri
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import stat
 import tempfile
@@ -41,15 +42,20 @@ __all__ = [
     "check_input_file",
     "max_pixels",
     "DepthScaleWarning",
+    "depth_range",
+    "DEPTH_RANGES",
     "PNG_DEFAULT_SCALE",
     "MAX_PIXELS_VARIABLE",
 ]
 
 #: Units per metre assumed for 16-bit depth PNGs unless told otherwise (millimetres).
 PNG_DEFAULT_SCALE = 1000.0
-#: Plausible median depth range (metres) of indoor RGB-D frames; outside it a
-#: loaded PNG probably has the wrong scale.
-PLAUSIBLE_MEDIAN_M = (0.2, 10.0)
+#: Plausible median depth (metres) of a frame by kind of sensor; outside it a loaded depth file
+#: probably has the wrong scale. ``indoor``: RGB-D cameras (Kinect, RealSense, ...); ``outdoor``:
+#: driving LiDAR and stereo (KITTI's median is 10–30 m, its LiDAR reaches about 120 m).
+DEPTH_RANGES: dict[str, tuple[float, float]] = {"indoor": (0.2, 10.0), "outdoor": (0.5, 120.0)}
+#: The range assumed unless a reader or the user says otherwise.
+PLAUSIBLE_MEDIAN_M = DEPTH_RANGES["indoor"]
 NYU_RAW_INVALID = 2047
 #: Environment variable with the largest number of pixels a reader accepts (0 = no limit).
 MAX_PIXELS_VARIABLE = "GEOSPARSE_MAX_PIXELS"
@@ -67,7 +73,26 @@ def _fail(path: Path, why: str) -> DepthFileError:
     return DepthFileError(f"cannot read {path}: {why}")
 
 
-def load_depth(path, scale: float | None = None, *, allow_nonfinite: bool = False) -> np.ndarray:
+def depth_range(spec="indoor") -> tuple[float, float]:
+    """The plausible median depth (low, high) in metres of ``spec``: a name of
+    :data:`DEPTH_RANGES` (``indoor``, ``outdoor``), ``"LO:HI"`` metres, or a pair of numbers."""
+    if isinstance(spec, str) and spec.strip().lower() in DEPTH_RANGES:
+        return DEPTH_RANGES[spec.strip().lower()]
+    try:
+        low, high = (float(v) for v in (spec.split(":") if isinstance(spec, str) else spec))
+    except (TypeError, ValueError):
+        low = high = math.nan
+    if not (0 <= low < high < math.inf):
+        raise ConfigError(
+            f"depth range {spec!r} must be {' or '.join(DEPTH_RANGES)} or LO:HI metres with "
+            "0 <= LO < HI (e.g. 1:80)"
+        )
+    return low, high
+
+
+def load_depth(
+    path, scale: float | None = None, *, allow_nonfinite: bool = False, plausible="indoor"
+) -> np.ndarray:
     """Load a depth map as (H, W) float32 metres, 0 = missing.
 
     Parameters
@@ -77,7 +102,11 @@ def load_depth(path, scale: float | None = None, *, allow_nonfinite: bool = Fals
         i.e. millimetres). Float ``.npy`` data is metres and a ``.pgm`` has a fixed
         conversion: giving a scale for them raises :class:`InvalidDepthError`.
     allow_nonfinite : treat NaN/inf in ``.npy`` files as missing instead of raising.
+    plausible : the median depth expected of the sensor (:func:`depth_range`: ``indoor``,
+        ``outdoor``, ``"LO:HI"`` metres); a 16-bit PNG whose median falls outside it warns
+        (:class:`DepthScaleWarning`: probably the wrong scale).
     """
+    plausible = depth_range(plausible)
     path = check_input_file(path, "depth file")
     suffix = path.suffix.lower()
     if suffix == ".npy":
@@ -87,7 +116,7 @@ def load_depth(path, scale: float | None = None, *, allow_nonfinite: bool = Fals
             raise _scale_error(path, "an NYU raw .pgm, whose conversion to metres is fixed")
         depth = load_nyu_raw_pgm(path)
     else:
-        depth = _load_png_depth(path, PNG_DEFAULT_SCALE if scale is None else scale)
+        depth = _load_png_depth(path, PNG_DEFAULT_SCALE if scale is None else scale, plausible)
     return as_depth(depth, allow_nonfinite=allow_nonfinite, name=f"depth in {path}")
 
 
@@ -225,7 +254,7 @@ def _read_npy(path: Path) -> np.ndarray:
         del mapped
 
 
-def _load_png_depth(path: Path, scale: float) -> np.ndarray:
+def _load_png_depth(path: Path, scale: float, plausible=PLAUSIBLE_MEDIAN_M) -> np.ndarray:
     if not (scale > 0 and np.isfinite(scale)):
         raise InvalidDepthError(f"depth scale must be positive units per metre, got {scale}")
     with _open_image(path) as img:
@@ -235,20 +264,22 @@ def _load_png_depth(path: Path, scale: float) -> np.ndarray:
     if not np.issubdtype(arr.dtype, np.integer) or arr.dtype.itemsize < 2:
         raise _fail(path, f"a depth PNG must hold 16-bit integers, this one is {arr.dtype}")
     depth = arr.astype(np.float32) / np.float32(scale)
-    _warn_if_implausible(depth, path, scale)
+    _warn_if_implausible(depth, path, scale, plausible)
     return depth
 
 
-def _warn_if_implausible(depth: np.ndarray, path: Path, scale: float) -> None:
+def _warn_if_implausible(depth: np.ndarray, path: Path, scale: float, plausible=PLAUSIBLE_MEDIAN_M) -> None:
+    """Warn when the median depth lies outside ``plausible`` (low, high) metres."""
     valid = depth[depth > 0]
     if valid.size == 0:
         return
     median = float(np.median(valid))
-    lo, hi = PLAUSIBLE_MEDIAN_M
+    lo, hi = plausible
     if not lo <= median <= hi:
         warnings.warn(
-            f"{path}: median depth {median:.3g} m with scale {scale:g} units/m looks wrong; "
-            "check --depth-scale (1000 for millimetres, 5000 for TUM)",
+            f"{path}: median depth {median:.3g} m with scale {scale:g} units/m looks wrong for a "
+            f"sensor of {lo:g}-{hi:g} m; check --depth-scale (1000 for millimetres, 5000 for TUM, "
+            "256 for KITTI), or give the range: --depth-range outdoor (0.5-120 m) or LO:HI",
             DepthScaleWarning,
             stacklevel=3,
         )

@@ -38,13 +38,15 @@ INTERRUPTED = "error: interrupted; finished results are kept, run the same comma
 
 #: Library parameters that error messages name (see :class:`~geosparse.errors.Remedy`) and the
 #: command-line argument that sets each: (argparse dest, flag). A command without that
-#: argument keeps the library's wording.
+#: argument keeps the library's wording. :data:`SPECIFIC_FLAGS` names the flag that replaces
+#: one of these where the user gave it instead.
 FLAGS = {
     "allow_fewer": ("allow_fewer", "--allow-fewer"),
     "allow_nonfinite": ("nonfinite_as_invalid", "--nonfinite-as-invalid"),
     "scale": ("depth_scale", "--depth-scale"),
     "intrinsics": ("intrinsics", "--intrinsics"),
 }
+SPECIFIC_FLAGS = {"scale": ("input_depth_scale", "--input-depth-scale")}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -88,6 +90,9 @@ def cli_message(exc: GeosparseError, args: argparse.Namespace) -> str:
     text = str(exc)
     for remedy in exc.remedies:
         dest, flag = FLAGS.get(remedy.parameter, (None, None))
+        specific, specific_flag = SPECIFIC_FLAGS.get(remedy.parameter, (None, None))
+        if specific is not None and getattr(args, specific, None) is not None:
+            dest, flag = specific, specific_flag
         if dest is not None and hasattr(args, dest):
             text = remedy.respelled(text, flag)
     return text

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import ConfigError, InvalidDepthError
 from ..intrinsics import Intrinsics
-from ..io import load_depth, load_rgb, takes_scale
+from ..io import DEPTH_RANGES, PNG_DEFAULT_SCALE, depth_range, load_depth, load_rgb, takes_scale
 from ..normals import DEFAULT_NORMALS
 from ..outputs import OutputSet
 from ..reliability import DEFAULT_BETA
@@ -17,8 +17,12 @@ from ..validation import as_rgb
 __all__ = [
     "add_depth_arguments",
     "add_normal_arguments",
+    "add_scale_arguments",
     "load_frame",
     "depth_scale_for",
+    "input_scale",
+    "output_scale",
+    "plausible_range",
     "normal_options",
     "seed",
     "frame_size",
@@ -32,7 +36,7 @@ DEPTH_SUFFIXES = (".npy", ".png")
 PNG = (".png",)
 
 
-def add_depth_arguments(parser: argparse.ArgumentParser, rgb: bool = True) -> None:
+def add_depth_arguments(parser: argparse.ArgumentParser, rgb: bool = True, writes_depth: bool = True) -> None:
     parser.add_argument(
         "--depth", required=True, help="depth map: 16-bit .png, .npy (metres) or NYU raw .pgm"
     )
@@ -46,17 +50,72 @@ def add_depth_arguments(parser: argparse.ArgumentParser, rgb: bool = True) -> No
         help="preset (nyu, nyu-depth, nyu-crop, tum, primesense), a 3x3 matrix file, "
         "an Open3D camera JSON, or fx,fy,cx,cy",
     )
-    parser.add_argument(
-        "--depth-scale",
-        type=float,
-        default=None,
-        help="units per metre of integer depth files (default 1000 = millimetres; TUM: 5000)",
-    )
+    add_scale_arguments(parser, writes_depth)
     parser.add_argument(
         "--nonfinite-as-invalid",
         action="store_true",
         help="treat NaN/inf depth as missing instead of rejecting the file",
     )
+
+
+def add_scale_arguments(parser: argparse.ArgumentParser, writes_depth: bool = True) -> None:
+    """``--depth-scale`` (in and out), ``--input-depth-scale``, ``--output-depth-scale`` (with
+    ``writes_depth``) and ``--depth-range``."""
+    both = " and of the 16-bit PNGs written" if writes_depth else ""
+    parser.add_argument(
+        "--depth-scale",
+        type=float,
+        default=None,
+        help=f"units per metre of integer depth files read{both} (default 1000 = millimetres; "
+        "TUM: 5000; KITTI, VOID: 256)",
+    )
+    parser.add_argument(
+        "--input-depth-scale",
+        type=float,
+        default=None,
+        help="units per metre of the integer depth files read (instead of --depth-scale)",
+    )
+    if writes_depth:
+        parser.add_argument(
+            "--output-depth-scale",
+            type=float,
+            default=None,
+            help="units per metre of the 16-bit PNGs written (instead of --depth-scale; default 1000)",
+        )
+    parser.add_argument(
+        "--depth-range",
+        default=None,
+        metavar="RANGE",
+        help=f"median depth to expect of the sensor, for the check of the depth scale: "
+        f"{', '.join(f'{k} ({lo:g}-{hi:g} m)' for k, (lo, hi) in DEPTH_RANGES.items())} or LO:HI "
+        "metres (default indoor)",
+    )
+
+
+def _one_scale(args: argparse.Namespace, specific: str) -> float | None:
+    value = getattr(args, specific, None)
+    if value is not None and args.depth_scale is not None:
+        flag = "--" + specific.replace("_", "-")
+        raise ConfigError(
+            f"--depth-scale sets the scale of input and output; give either it or {flag}, not both"
+        )
+    return value if value is not None else args.depth_scale
+
+
+def input_scale(args: argparse.Namespace) -> float | None:
+    """Units per metre of the integer depth files read: ``--input-depth-scale`` or ``--depth-scale``."""
+    return _one_scale(args, "input_depth_scale")
+
+
+def output_scale(args: argparse.Namespace) -> float:
+    """Units per metre of the 16-bit PNGs written: ``--output-depth-scale``, ``--depth-scale`` or 1000."""
+    value = _one_scale(args, "output_depth_scale")
+    return PNG_DEFAULT_SCALE if value is None else value
+
+
+def plausible_range(args: argparse.Namespace) -> tuple[float, float]:
+    """``--depth-range`` as (low, high) metres (default ``indoor``)."""
+    return depth_range(args.depth_range or "indoor")
 
 
 def add_normal_arguments(parser: argparse.ArgumentParser) -> None:
@@ -91,7 +150,7 @@ def normal_options(args: argparse.Namespace) -> dict:
 
 
 def depth_scale_for(args: argparse.Namespace, path, others=()) -> float | None:
-    """``--depth-scale`` for the depth file ``path``, or None.
+    """The input scale (``--input-depth-scale`` or ``--depth-scale``) for the depth file ``path``, or None.
 
     The scale is for integer depth (16-bit PNG, integer .npy). A file in metres (float .npy) or
     with a fixed conversion (.pgm) gets none when one of the command's other depth files
@@ -99,9 +158,10 @@ def depth_scale_for(args: argparse.Namespace, path, others=()) -> float | None:
     gets the scale, so that :func:`~geosparse.io.load_depth` refuses a scale that applies to
     no file of the command.
     """
-    if args.depth_scale is None or takes_scale(path):
-        return args.depth_scale
-    return None if any(takes_scale(other) for other in others if other) else args.depth_scale
+    scale = input_scale(args)
+    if scale is None or takes_scale(path):
+        return scale
+    return None if any(takes_scale(other) for other in others if other) else scale
 
 
 def load_frame(args: argparse.Namespace, other_depths=()):
@@ -110,7 +170,9 @@ def load_frame(args: argparse.Namespace, other_depths=()):
     ``other_depths``: the command's other depth files, for :func:`depth_scale_for`.
     """
     scale = depth_scale_for(args, args.depth, other_depths)
-    depth = load_depth(args.depth, scale, allow_nonfinite=args.nonfinite_as_invalid)
+    depth = load_depth(
+        args.depth, scale, allow_nonfinite=args.nonfinite_as_invalid, plausible=plausible_range(args)
+    )
     rgb = None
     if getattr(args, "rgb", None):
         rgb = as_rgb(load_rgb(args.rgb), depth)

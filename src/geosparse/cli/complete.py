@@ -9,7 +9,15 @@ from ..errors import ConfigError
 from ..intrinsics import Intrinsics
 from ..io import load_depth, load_rgb, save_depth
 from ..viz import new_figure, save_figure, show_depth, show_error, show_samples
-from .common import DEPTH_SUFFIXES, PNG, command_outputs
+from .common import (
+    DEPTH_SUFFIXES,
+    PNG,
+    add_scale_arguments,
+    command_outputs,
+    input_scale,
+    output_scale,
+    plausible_range,
+)
 
 
 def add_parser(subparsers, summary: str) -> None:
@@ -23,12 +31,7 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument(
         "--intrinsics", help="camera intrinsics, for backends that use them (preset, file or fx,fy,cx,cy)"
     )
-    p.add_argument(
-        "--depth-scale",
-        type=float,
-        default=None,
-        help="units per metre of integer depth files, in and out (default 1000 = millimetres)",
-    )
+    add_scale_arguments(p)
     p.add_argument(
         "--nonfinite-as-invalid",
         action="store_true",
@@ -62,7 +65,12 @@ def run(args) -> int:
         else None
     )
     outputs.check()
-    sparse = load_depth(args.sparse, args.depth_scale, allow_nonfinite=args.nonfinite_as_invalid)
+    sparse = load_depth(
+        args.sparse,
+        input_scale(args),
+        allow_nonfinite=args.nonfinite_as_invalid,
+        plausible=plausible_range(args),
+    )
     rgb, sparse = check_inputs(load_rgb(args.rgb), sparse)
     intrinsics = None
     if args.intrinsics:
@@ -82,9 +90,9 @@ def run(args) -> int:
         )
     dense = completion.depth
     with outputs.commit() as staged:
-        save_depth(staged[out], dense, scale=args.depth_scale or 1000.0)
+        save_depth(staged[out], dense, scale=output_scale(args))
         if uncertainty_out:
-            save_depth(staged[uncertainty_out], completion.half_width_68, scale=args.depth_scale or 1000.0)
+            save_depth(staged[uncertainty_out], completion.half_width_68, scale=output_scale(args))
         if preview:
             save_completion_png(staged[preview], rgb, sparse, dense, backend.name, completion.half_width_68)
     bounded = f", {completion.bounded} pixels held to the output bound" if completion.bounded else ""

@@ -21,7 +21,7 @@ from .common import (
 
 def add_parser(subparsers, summary: str) -> None:
     p = subparsers.add_parser("reliability", help=summary, description=__doc__)
-    add_depth_arguments(p, rgb=False)
+    add_depth_arguments(p, rgb=False, writes_depth=False)
     add_normal_arguments(p)
     p.add_argument(
         "--terms",

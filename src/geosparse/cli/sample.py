@@ -38,6 +38,8 @@ from .common import (
     depth_scale_for,
     load_frame,
     normal_options,
+    output_scale,
+    plausible_range,
     seed,
 )
 
@@ -94,7 +96,9 @@ def run(args) -> int:
     given = None
     if args.given:
         scale = depth_scale_for(args, args.given, (args.depth,))
-        given = load_depth(args.given, scale, allow_nonfinite=args.nonfinite_as_invalid)
+        given = load_depth(
+            args.given, scale, allow_nonfinite=args.nonfinite_as_invalid, plausible=plausible_range(args)
+        )
     result = sample(
         depth,
         args.k,
@@ -110,7 +114,7 @@ def run(args) -> int:
     if weights_out or preview:
         from ..viz import save_preview_png, save_reliability_png  # matplotlib, only for pictures
     with outputs.commit() as staged:
-        save_depth(staged[out], result.depth, scale=args.depth_scale or 1000.0)
+        save_depth(staged[out], result.depth, scale=output_scale(args))
         if weights_out and result.weights is not None:
             save_reliability_png(staged[weights_out], result.weights, f"{result.sampler} weights")
         if preview:
