@@ -55,7 +55,11 @@ def add_parser(subparsers, summary: str) -> None:
 
 def add_dataset_arguments(p) -> None:
     """The dataset, its reader options, the frames to use and the depth to sample from."""
-    p.add_argument("--dataset", required=True, help="dataset reader: nyu, marigold-folder, rgbd-folder, ...")
+    p.add_argument(
+        "--dataset",
+        required=True,
+        help="dataset reader: nyu, nyu-h5, kitti-dc, void, marigold-folder, rgbd-folder, synthetic, ...",
+    )
     p.add_argument("--path", help="the dataset's file or folder")
     p.add_argument("--split", help="dataset split (nyu: test (default), train, all)")
     p.add_argument("--protocol", help="protocol of the dataset (full, marigold-dc-nyu, ...)")

@@ -5,7 +5,7 @@ name with :func:`open_dataset`. Readers register themselves with :func:`register
 (:mod:`~geosparse.datasets.registry`); the built-in ones do so on the import below.
 """
 
-from . import marigold_folder, nyu, rgbd_folder, synthetic_rooms  # noqa: F401
+from . import kitti, marigold_folder, nyu, nyu_h5, rgbd_folder, synthetic_rooms, void  # noqa: F401
 from .registry import Frame, available_datasets, dataset_factory, open_dataset, register_dataset
 
 __all__ = ["Frame", "register_dataset", "open_dataset", "dataset_factory", "available_datasets"]
