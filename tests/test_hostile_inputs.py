@@ -861,7 +861,7 @@ def test_16_a_failed_evaluation_leaves_no_folder_and_no_lock(frame, capsys):
         "colour=red",
         "--out",
         frame / "r",
-        match="does not take the options",
+        match="unknown option colour for dataset 'hostile-planes'; options are frames, seed, protocol,",
     )
 
 

@@ -93,3 +93,23 @@ class ExecutorError(GeosparseError, RuntimeError):
 class WorkerLostError(GeosparseError, RuntimeError):
     """Every worker that held a frame died (killed, out of memory, node lost) up to the retry
     limit; the frame's remaining units are recorded as failed with this error."""
+
+
+class PluginError(ConfigError):
+    """Code from outside geosparse (a ``py:`` spec, an installed entry point) that cannot be
+    used: its module cannot be imported, it has no such name, its options are not declared in
+    a form geosparse reads, or its factory raised."""
+
+
+class BackendError(GeosparseError, RuntimeError):
+    """A completion backend that failed on a frame: it raised an error of its own (kept as the
+    ``__cause__``), returned output that breaks the contract, or took too long."""
+
+
+class BackendOutputError(BackendError, ValueError):
+    """A completion backend returned something other than (H, W) float32 metres of the input's
+    size: another type, shape or dtype, NaN/inf, negative depths, or values in another unit."""
+
+
+class BackendTimeoutError(BackendError, TimeoutError):
+    """A completion backend took longer than the run's time limit on one unit."""

@@ -16,8 +16,9 @@ yields the outputs as they complete (in any order, each unit at most once),
 ``run.json`` records, and ``session.close()`` lets the workers go early (leaving the context
 does it too). The caller stays the only writer of results.
 
-:class:`LocalExecutor` runs the tasks one after another in this process. This module imports
-nothing beyond the standard library, so the local path never loads Ray.
+:class:`LocalExecutor` runs the tasks one after another in this process; :data:`EXECUTORS`
+finds an executor by name. This module imports nothing that loads Ray, so the local path never
+does.
 """
 
 from __future__ import annotations
@@ -29,10 +30,9 @@ from collections.abc import Hashable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-__all__ = ["FrameTask", "FrameJob", "FrameWorker", "LocalExecutor", "LocalSession", "EXECUTORS"]
+from .registry import Registry
 
-#: Names of the executors the command line offers.
-EXECUTORS = ("local", "ray")
+__all__ = ["FrameTask", "FrameJob", "FrameWorker", "LocalExecutor", "LocalSession", "EXECUTORS"]
 
 
 @dataclass(frozen=True)
@@ -95,3 +95,11 @@ class LocalExecutor:
     @contextlib.contextmanager
     def start(self, job: FrameJob) -> Iterator[LocalSession]:
         yield LocalSession(job.open())
+
+
+#: The executors by name: ``local``, ``ray`` (imported when it is used, so that listing the
+#: executors does not load Ray), installed packages' ``geosparse.executors`` entry points and
+#: ``py:module:factory``; a factory's options are its annotated parameters.
+EXECUTORS = Registry("executor", group="geosparse.executors")
+EXECUTORS.register("local", LocalExecutor)
+EXECUTORS.register_lazy("ray", "geosparse.distributed:RayExecutor")

@@ -43,6 +43,7 @@ import numpy as np
 from .errors import ConfigError
 
 __all__ = [
+    "PLUGIN_PREFIX",
     "parse_spec",
     "format_spec",
     "parse_value",
@@ -75,12 +76,25 @@ def parse_value(text: str):
     return text.strip()
 
 
+#: The prefix of a specification that names code from outside geosparse:
+#: ``py:package.module:factory`` or ``py:path/to/file.py:factory`` (:mod:`geosparse.plugins`).
+PLUGIN_PREFIX = "py:"
+
+
 def parse_spec(spec: str) -> tuple[str, dict]:
-    """Split ``"geometry:beta=4,window=7"`` into ``("geometry", {"beta": 4, "window": 7})``."""
+    """Split ``"geometry:beta=4,window=7"`` into ``("geometry", {"beta": 4, "window": 7})``.
+
+    A name that starts with ``py:`` holds colons itself (``py:package.module:factory``): its
+    options follow the first comma, ``"py:pkg.mod:make,scale=2"`` → ``("py:pkg.mod:make",
+    {"scale": 2})``.
+    """
     text = spec.strip()
     if not text:
         raise ConfigError("empty specification; give a name such as 'geometry' or 'uniform:'")
-    name, _, rest = text.partition(":")
+    if text.startswith(PLUGIN_PREFIX):
+        name, _, rest = text.partition(",")
+    else:
+        name, _, rest = text.partition(":")
     options: dict = {}
     for item in filter(None, (p.strip() for p in rest.split(","))):
         key, eq, value = item.partition("=")
@@ -94,7 +108,8 @@ def format_spec(name: str, options: dict) -> str:
     """Inverse of :func:`parse_spec`, with the options in sorted order."""
     if not options:
         return name
-    return name + ":" + ",".join(f"{k}={options[k]}" for k in sorted(options))
+    separator = "," if name.startswith(PLUGIN_PREFIX) else ":"
+    return name + separator + ",".join(f"{k}={options[k]}" for k in sorted(options))
 
 
 # ----------------------------------------------------------------------------- constraints

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..completion import available_backends, check_inputs, complete_with_uncertainty, get_backend
+from ..completion import BACKENDS, check_inputs, complete_with_uncertainty, get_backend
 from ..errors import ConfigError
 from ..intrinsics import Intrinsics
 from ..io import load_depth, load_rgb, save_depth
@@ -40,8 +40,9 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument(
         "--backend",
         required=True,
-        help="backend with options, e.g. marigold-dc:steps=50,ensemble=10 "
-        f"({', '.join(available_backends())})",
+        help="backend with options, e.g. marigold-dc:steps=50,ensemble=10, or your own as "
+        "py:package.module:factory[,key=value] or py:path/to/file.py:factory "
+        f"({BACKENDS.describe()}; installed plugins' included, docs/plugins.md)",
     )
     p.add_argument("--out", required=True, help="dense depth output, .npy (metres) or .png (16-bit)")
     p.add_argument(

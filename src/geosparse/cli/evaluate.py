@@ -41,12 +41,20 @@ def add_parser(subparsers, summary: str) -> None:
         action="append",
         default=None,
         metavar="SPEC",
-        help="completion backend spec, e.g. colorization or colorization:solver=bicgstab; "
-        "repeat the flag (or separate with ';') for several (default colorization)",
+        help="completion backend spec, e.g. colorization or colorization:solver=bicgstab, an installed "
+        "plugin's name, or py:package.module:factory[,key=value]; repeat the flag (or separate "
+        "with ';') for several (default colorization)",
     )
     p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
     p.add_argument("--figures", type=int, default=0, help="frames with qualitative panels (default 0)")
     p.add_argument("--no-plots", action="store_true", help="skip the error-against-K figures")
+    p.add_argument(
+        "--unit-timeout",
+        type=float,
+        metavar="SECONDS",
+        help="the longest a backend may take on one unit; a unit past it is recorded as failed "
+        "and the run goes on (default: no limit)",
+    )
     p.add_argument("--out", required=True, help="output folder (resumed when it holds results)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_executor_arguments(p)
@@ -58,7 +66,8 @@ def add_dataset_arguments(p) -> None:
     p.add_argument(
         "--dataset",
         required=True,
-        help="dataset reader: nyu, nyu-h5, kitti-dc, void, marigold-folder, rgbd-folder, synthetic, ...",
+        help="dataset reader: nyu, nyu-h5, kitti-dc, void, marigold-folder, rgbd-folder, synthetic, an "
+        "installed plugin's, or your own as py:package.module:reader (docs/plugins.md)",
     )
     p.add_argument("--path", help="the dataset's file or folder")
     p.add_argument("--split", help="dataset split (nyu: test (default), train, all)")
@@ -90,7 +99,8 @@ def add_dataset_arguments(p) -> None:
 
 
 def split_specs(texts) -> list[str]:
-    """Specs from option values: ``;`` separates; ``,`` separates unless the next item is an option.
+    """Specs from option values: ``;`` separates; ``,`` separates unless the next item is an option
+    (``key=value`` whose key holds no ``:``; its value may: ``model=mylab.nets:Net``).
 
     ``["uniform,geometry:beta=4,window=7;linear"]`` → ``["uniform", "geometry:beta=4,window=7", "linear"]``.
     """
@@ -101,7 +111,8 @@ def split_specs(texts) -> list[str]:
             for item in (i.strip() for i in chunk.split(",")):
                 if not item:
                     continue
-                if "=" in item and ":" not in item and current:
+                key, eq, _ = item.partition("=")
+                if eq and ":" not in key and current:  # key=value (the value may hold ':')
                     current.append(item)
                     continue
                 if current:
@@ -170,6 +181,7 @@ def build_config(args):
         plots=not args.no_plots,
         command=["geosparse", *sys.argv[1:]],
         progress=not args.no_progress,
+        unit_timeout_s=args.unit_timeout,
     )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import ConfigError
-from ..executors import EXECUTORS, LocalExecutor
+from ..executors import EXECUTORS
 
 __all__ = ["add_executor_arguments", "build_executor"]
 
@@ -16,10 +16,10 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("where the frames run")
     group.add_argument(
         "--executor",
-        choices=EXECUTORS,
         default="local",
         help="local: one frame after another in this process (default); ray: on Ray workers "
-        "(pip install 'geosparse[ray]'; a local Ray instance unless --ray-address is given)",
+        "(pip install 'geosparse[ray]'; a local Ray instance unless --ray-address is given); "
+        f"one of {EXECUTORS.describe()}",
     )
     group.add_argument(
         "--ray-address",
@@ -34,17 +34,13 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build_executor(args: argparse.Namespace):
-    """The executor the options ask for; the Ray one is imported only when asked for."""
-    if args.executor == "local":
-        given = [f"--{name.replace('_', '-')}" for name in _RAY_ONLY if getattr(args, name) is not None]
+    """The executor the options ask for (:data:`~geosparse.executors.EXECUTORS`); the Ray one is
+    imported only when asked for."""
+    given = {name: getattr(args, name) for name in _RAY_ONLY if getattr(args, name) is not None}
+    if args.executor != "ray":
         if given:
-            raise ConfigError(f"{', '.join(given)} only apply with --executor ray")
-        return LocalExecutor()
-    from ..distributed import RayExecutor  # Ray loads only on this path; its absence is an ExecutorError
-
-    options = {"address": args.ray_address, "workers": args.workers}
-    if args.gpus_per_worker is not None:
-        options["gpus_per_worker"] = args.gpus_per_worker
-    if args.cpus_per_worker is not None:
-        options["cpus_per_worker"] = args.cpus_per_worker
-    return RayExecutor(**options)
+            flags = ", ".join(f"--{name.replace('_', '-')}" for name in given)
+            raise ConfigError(f"{flags} only apply with --executor ray")
+        return EXECUTORS.build(args.executor)
+    options = {"address": given.pop("ray_address", None), **given}
+    return EXECUTORS.build("ray", **options)  # Ray loads only here; its absence is an ExecutorError

@@ -17,10 +17,12 @@ backend module joins the import list below.
 
 from . import colorization, interpolation, learned, marigold  # noqa: F401  (they register their backends)
 from .registry import (
+    BACKENDS,
     Completion,
     CompletionBackend,
     available_backends,
     check_backend_spec,
+    check_completion,
     check_inputs,
     complete,
     complete_with_uncertainty,
@@ -29,6 +31,7 @@ from .registry import (
 )
 
 __all__ = [
+    "BACKENDS",
     "CompletionBackend",
     "Completion",
     "complete_with_uncertainty",
@@ -36,6 +39,7 @@ __all__ = [
     "get_backend",
     "available_backends",
     "check_backend_spec",
+    "check_completion",
     "complete",
     "check_inputs",
 ]

@@ -14,20 +14,22 @@ This module knows no backend; the built-in ones register themselves in the modul
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..errors import InvalidDepthError, UnknownNameError
-from ..options import OptionSpec, parse_spec
+from ..errors import BackendError, BackendOutputError, GeosparseError, InvalidDepthError, PluginError
+from ..registry import Registry
 from ..validation import as_depth, as_rgb
 
 __all__ = [
+    "BACKENDS",
     "CompletionBackend",
     "Completion",
     "complete_with_uncertainty",
+    "check_completion",
     "register_backend",
     "get_backend",
     "available_backends",
@@ -72,56 +74,141 @@ class Completion:
 
 def complete_with_uncertainty(backend: CompletionBackend, rgb, sparse, intrinsics=None) -> Completion:
     """``backend``'s :class:`Completion` of one frame: its own ``complete_with_uncertainty``
-    where it has one, otherwise its ``complete`` with no uncertainty."""
-    if hasattr(backend, "complete_with_uncertainty"):
-        return backend.complete_with_uncertainty(rgb, sparse, intrinsics)
-    return Completion(backend.complete(rgb, sparse, intrinsics))
+    where it has one, otherwise its ``complete`` with no uncertainty; checked by
+    :func:`check_completion` (every backend's output, built-in or not, goes through it).
+
+    Raises :class:`~geosparse.errors.BackendOutputError` for output that breaks the contract
+    and :class:`~geosparse.errors.BackendError` (the backend's own error as its cause) for a
+    backend that raised anything but a :class:`~geosparse.errors.GeosparseError`.
+    """
+    name = getattr(backend, "name", type(backend).__name__)
+    try:
+        if hasattr(backend, "complete_with_uncertainty"):
+            result = backend.complete_with_uncertainty(rgb, sparse, intrinsics)
+        else:
+            result = backend.complete(rgb, sparse, intrinsics)
+    except GeosparseError:
+        raise
+    except Exception as exc:
+        text = " ".join(str(exc).split())
+        raise BackendError(
+            f"backend {name!r} raised {type(exc).__name__}" + (f": {text}" if text else "")
+        ) from exc
+    completion = result if isinstance(result, Completion) else Completion(result)
+    return check_completion(completion, np.asarray(sparse), name)
 
 
-_BACKENDS: dict[str, tuple[Callable[..., CompletionBackend], OptionSpec]] = {}
+#: The dense depth at the sparse points, over the sparse depth there (median), outside which a
+#: backend is taken to answer in another unit than metres (millimetres: 1000, centimetres: 100).
+UNIT_RATIO_BOUNDS = (0.2, 5.0)
+
+
+def check_completion(completion: Completion, sparse: np.ndarray, backend: str) -> Completion:
+    """``completion`` if it keeps the backend contract for the (H, W) ``sparse`` metres it
+    completed, else :class:`~geosparse.errors.BackendOutputError` saying what is wrong.
+
+    The contract: ``depth`` a NumPy (H, W) float32 array of finite metres >= 0 (0 = left
+    missing) whose median ratio to the sparse depth at the sparse points lies within
+    :data:`UNIT_RATIO_BOUNDS` (so millimetres or centimetres are caught); the half-widths,
+    when given, arrays of the same shape, float32, finite and >= 0.
+    """
+    shape = sparse.shape
+    _check_map(completion.depth, shape, backend, "dense depth")
+    for label, half_width in (("68 %", completion.half_width_68), ("95 %", completion.half_width_95)):
+        if half_width is not None:
+            _check_map(half_width, shape, backend, f"{label} interval half-width")
+    points = (sparse > 0) & (completion.depth > 0)
+    if points.any():
+        ratio = float(np.median(completion.depth[points] / sparse[points]))
+        low, high = UNIT_RATIO_BOUNDS
+        if not low <= ratio <= high:
+            raise BackendOutputError(
+                f"backend {backend!r} returned depth {ratio:.3g} times the sparse depth at the sparse "
+                "points (median); it must return metres, as it is given (millimetres would be 1000 times)"
+            )
+    return completion
+
+
+def _check_map(values, shape: tuple, backend: str, what: str) -> None:
+    if not isinstance(values, np.ndarray):
+        raise BackendOutputError(
+            f"backend {backend!r} returned its {what} as a {type(values).__name__}; return a NumPy "
+            "float32 array (a torch tensor: tensor.detach().cpu().numpy())"
+        )
+    if values.shape != shape:
+        raise BackendOutputError(
+            f"backend {backend!r} returned {what} of shape {values.shape} for input of shape {shape}; "
+            "return (H, W), the size of the sparse depth"
+        )
+    if values.dtype != np.float32:
+        raise BackendOutputError(
+            f"backend {backend!r} returned {what} of dtype {values.dtype}; return float32 metres "
+            "(values.astype(np.float32))"
+        )
+    bad = ~np.isfinite(values)
+    if bad.any():
+        raise BackendOutputError(
+            f"backend {backend!r} returned {what} with {int(bad.sum())} NaN/inf pixels of {values.size}; "
+            "return finite values (0 where it has none)"
+        )
+    if (values < 0).any():
+        raise BackendOutputError(
+            f"backend {backend!r} returned {what} with {int((values < 0).sum())} negative pixels; "
+            "depths are metres >= 0 (0 = missing)"
+        )
+
+
+#: The completion backends: built-in ones, installed packages' ``geosparse.backends`` entry
+#: points, and ``py:module:factory`` (:class:`~geosparse.registry.Registry`).
+BACKENDS = Registry("backend", title="completion backend", group="geosparse.backends")
 
 
 def register_backend(name: str):
     """Decorator registering a backend factory: a class or function whose annotated keyword
     parameters are the backend's options."""
-
-    def decorate(factory):
-        _BACKENDS[name] = factory, OptionSpec.of(factory, f"backend {name!r}")
-        return factory
-
-    return decorate
+    return BACKENDS.register(name)
 
 
 def available_backends() -> list[str]:
-    """Names of the registered backends."""
-    return sorted(_BACKENDS)
+    """Names of the registered backends, with the installed plugins' (none imported)."""
+    return BACKENDS.names()
 
 
 def check_backend_spec(spec: str) -> tuple[str, dict]:
     """``(name, options)`` of ``"name:key=value,..."`` with the options checked against the
-    backend's declaration; nothing is built (no weights load). Raises
-    :class:`~geosparse.errors.UnknownNameError` for an unknown backend and
-    :class:`~geosparse.errors.ConfigError` for an unknown option or a value that does not fit."""
-    name, options = parse_spec(str(spec))
-    if name not in _BACKENDS:
-        raise UnknownNameError(
-            f"unknown completion backend {name!r}; choose one of {', '.join(available_backends())}"
-        )
-    return name, _BACKENDS[name][1].check(options)
+    backend's declaration; nothing is built (no weights load; a ``py:`` backend's module is
+    imported to read its declaration). Raises :class:`~geosparse.errors.UnknownNameError` for
+    an unknown backend, :class:`~geosparse.errors.PluginError` for one from outside that
+    cannot be loaded, and :class:`~geosparse.errors.ConfigError` for an unknown option or a
+    value that does not fit."""
+    return BACKENDS.check(spec)
 
 
 def get_backend(spec) -> CompletionBackend:
-    """Build a backend from ``"name:key=value,..."`` (or return a backend object as is)."""
+    """Build a backend from ``"name:key=value,..."`` (or return a backend object as is).
+
+    A backend from outside geosparse whose factory raises, or returns something without a
+    ``complete`` method, raises :class:`~geosparse.errors.PluginError`."""
     if isinstance(spec, CompletionBackend):
         return spec
-    name, options = check_backend_spec(spec)
-    return _BACKENDS[name][0](**options)
+    name, options = BACKENDS.check(spec)
+    member = BACKENDS.member(name)
+    backend = member(**options)
+    if not callable(getattr(backend, "complete", None)):
+        raise PluginError(
+            f"{member.what} ({member.origin}) built a {type(backend).__name__}, which has no "
+            "complete(rgb, sparse, intrinsics) method"
+        )
+    if not isinstance(getattr(backend, "name", None), str):
+        with contextlib.suppress(AttributeError):  # a backend without a name is called by its spec
+            backend.name = name
+    return backend
 
 
 def complete(rgb, sparse, intrinsics=None, *, backend="nearest") -> np.ndarray:
     """Complete ``sparse`` depth guided by ``rgb`` with the named backend."""
     rgb, sparse = check_inputs(rgb, sparse)
-    return get_backend(backend).complete(rgb, sparse, intrinsics)
+    return complete_with_uncertainty(get_backend(backend), rgb, sparse, intrinsics).depth
 
 
 def check_inputs(rgb, sparse) -> tuple[np.ndarray, np.ndarray]:

@@ -6,6 +6,22 @@ name with :func:`open_dataset`. Readers register themselves with :func:`register
 """
 
 from . import kitti, marigold_folder, nyu, nyu_h5, rgbd_folder, synthetic_rooms, void  # noqa: F401
-from .registry import Frame, available_datasets, dataset_factory, open_dataset, register_dataset
+from .registry import (
+    DATASETS,
+    Frame,
+    available_datasets,
+    check_dataset_options,
+    dataset_factory,
+    open_dataset,
+    register_dataset,
+)
 
-__all__ = ["Frame", "register_dataset", "open_dataset", "dataset_factory", "available_datasets"]
+__all__ = [
+    "DATASETS",
+    "Frame",
+    "register_dataset",
+    "open_dataset",
+    "dataset_factory",
+    "check_dataset_options",
+    "available_datasets",
+]

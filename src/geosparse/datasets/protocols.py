@@ -20,7 +20,8 @@ from dataclasses import replace
 import numpy as np
 from PIL import Image
 
-from ..errors import ConfigError, UnknownNameError
+from ..errors import ConfigError
+from ..registry import Registry
 from .registry import Frame
 
 __all__ = [
@@ -88,8 +89,11 @@ def _resize_nearest(array: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.ascontiguousarray(array[rows[:, None], cols[None, :]])
 
 
-#: Protocol name → function Frame → Frame.
-PROTOCOLS: dict[str, Callable[[Frame], Frame]] = {"full": _full, "marigold-dc-nyu": _marigold_dc_nyu}
+#: The protocols: functions ``(frame, **options) -> Frame`` by name, built-in ones, installed
+#: packages' ``geosparse.protocols`` entry points and ``py:module:function``.
+PROTOCOLS = Registry("protocol", group="geosparse.protocols", skip=1)
+PROTOCOLS.register("full", _full)
+PROTOCOLS.register("marigold-dc-nyu", _marigold_dc_nyu)
 
 
 def apply_protocol(frame: Frame, protocol: str = "full", *, eigen_crop: bool = False) -> Frame:
@@ -98,12 +102,11 @@ def apply_protocol(frame: Frame, protocol: str = "full", *, eigen_crop: bool = F
     The Eigen crop is defined on the stored frame, so it is applied before the protocol's
     resize and crop.
     """
-    if protocol not in PROTOCOLS:
-        raise UnknownNameError(f"unknown protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
+    name, options = PROTOCOLS.check(protocol)
     if eigen_crop:
         crop = eigen_crop_mask(*frame.depth.shape)
         frame = replace(frame, eval_mask=crop if frame.eval_mask is None else frame.eval_mask & crop)
-    return PROTOCOLS[protocol](frame)
+    return PROTOCOLS.member(name)(frame, **options)
 
 
 class LazyFrames(Sequence):
@@ -119,8 +122,7 @@ class LazyFrames(Sequence):
         protocol: str = "full",
         eigen_crop: bool = False,
     ):
-        if protocol not in PROTOCOLS:
-            raise UnknownNameError(f"unknown protocol {protocol!r}; choose one of {', '.join(PROTOCOLS)}")
+        PROTOCOLS.check(protocol)
         if not ids:
             raise ConfigError("the dataset has no frames; check its path and layout")
         self.ids = list(ids)

@@ -1,6 +1,7 @@
 """What a dataset is, a sequence of :class:`Frame`, and how one is found by name.
 
-Readers register a factory with :func:`register_dataset`; :func:`open_dataset` builds one by name.
+Readers register a factory with :func:`register_dataset`; :func:`open_dataset` builds one by name
+(or from outside: ``py:module:reader``, an installed ``geosparse.datasets`` entry point).
 The built-in readers register when :mod:`geosparse.datasets` is imported.
 """
 
@@ -11,10 +12,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import UnknownNameError
 from ..intrinsics import Intrinsics
+from ..registry import Registry
 
-__all__ = ["Frame", "register_dataset", "open_dataset", "dataset_factory", "available_datasets"]
+__all__ = [
+    "DATASETS",
+    "Frame",
+    "register_dataset",
+    "open_dataset",
+    "dataset_factory",
+    "check_dataset_options",
+    "available_datasets",
+]
 
 
 @dataclass
@@ -43,30 +52,37 @@ class Frame:
     extra: dict = field(default_factory=dict)
 
 
-_DATASETS: dict[str, Callable[..., Sequence[Frame]]] = {}
+#: The dataset readers: built-in ones, installed packages' ``geosparse.datasets`` entry points,
+#: and ``py:module:reader`` (:class:`~geosparse.registry.Registry`).
+DATASETS = Registry("dataset", group="geosparse.datasets")
 
 
 def register_dataset(name: str):
-    """Decorator registering a dataset factory ``factory(**options) -> Sequence[Frame]``."""
-
-    def decorate(factory):
-        _DATASETS[name] = factory
-        return factory
-
-    return decorate
+    """Decorator registering a dataset factory ``factory(**options) -> Sequence[Frame]``; its
+    annotated parameters are the reader's options, checked like every other registry's."""
+    return DATASETS.register(name)
 
 
 def available_datasets() -> list[str]:
-    return sorted(_DATASETS)
+    """Names of the dataset readers, with the installed plugins' (none imported)."""
+    return DATASETS.names()
 
 
 def dataset_factory(name: str) -> Callable[..., Sequence[Frame]]:
-    """The reader registered as ``name``."""
-    if name not in _DATASETS:
-        raise UnknownNameError(f"unknown dataset {name!r}; choose one of {', '.join(sorted(_DATASETS))}")
-    return _DATASETS[name]
+    """The reader registered as ``name`` (``py:module:reader`` imports it)."""
+    return DATASETS.member(name).factory
+
+
+def check_dataset_options(name: str, options: dict) -> dict:
+    """``options`` checked against the declaration of the reader ``name``, nothing opened.
+
+    Raises :class:`~geosparse.errors.UnknownNameError`, :class:`~geosparse.errors.PluginError`
+    or :class:`~geosparse.errors.ConfigError` (an option the reader does not take, a value that
+    does not fit)."""
+    return DATASETS.check(name, **options)[1]
 
 
 def open_dataset(name: str, **options) -> Sequence[Frame]:
-    """Open the dataset registered as ``name`` with reader-specific options."""
-    return dataset_factory(name)(**options)
+    """Open the dataset registered as ``name`` with reader-specific options, checked first
+    (:func:`check_dataset_options`)."""
+    return DATASETS.build(name, **options)

@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Unpack
 
 import numpy as np
 
@@ -124,7 +125,7 @@ def open_synthetic(
     protocol: str = "gt",
     width: int = 640,
     height: int = 480,
-    **sensor_options,
+    **sensor_options: Unpack[StructuredLightSensor],
 ) -> SyntheticDataset:
     """Factory for ``open_dataset("synthetic", ...)``; extra options go to
     :class:`~geosparse.scenes.StructuredLightSensor` (e.g. ``dark_return_prob=0.1``)."""

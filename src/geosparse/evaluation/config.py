@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 from ..errors import ConfigError
-from ..options import format_spec, parse_spec
+from ..options import POSITIVE, check_number, format_spec, parse_spec
 
 __all__ = [
     "EvaluationConfig",
@@ -65,6 +65,8 @@ class EvaluationConfig:
     bootstrap_resamples : resamples of the bootstrap CIs in the report.
     command : the command line, recorded in run.json.
     progress : show a tqdm progress bar.
+    unit_timeout_s : the longest a backend may take to complete one unit, in seconds (None: no
+        limit); a unit past it is recorded as failed and the run goes on.
     """
 
     dataset: str
@@ -82,6 +84,7 @@ class EvaluationConfig:
     bootstrap_resamples: int = 10000
     command: Sequence[str] | None = None
     progress: bool = True
+    unit_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         self.ks = tuple(int(k) for k in self.ks)
@@ -89,6 +92,8 @@ class EvaluationConfig:
         self.samplers = tuple(canonical_spec(s) for s in self.samplers)
         self.backends = tuple(canonical_spec(b) for b in self.backends)
         self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)
+        if self.unit_timeout_s is not None:
+            self.unit_timeout_s = check_number(self.unit_timeout_s, "unit_timeout_s", POSITIVE)
         check_grid(
             {"ks": self.ks, "samplers": self.samplers, "backends": self.backends, "seeds": self.seeds},
             self.sample_from,

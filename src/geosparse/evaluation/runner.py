@@ -30,12 +30,13 @@ import numpy as np
 from tqdm import tqdm
 
 from ..completion import Completion, check_backend_spec, complete_with_uncertainty, get_backend
-from ..datasets import Frame, open_dataset
-from ..errors import ConfigError, WorkerLostError
+from ..datasets import Frame, check_dataset_options, open_dataset
+from ..errors import BackendTimeoutError, ConfigError, PluginError, WorkerLostError
 from ..executors import FrameTask, LocalExecutor
 from ..io import atomic_write
 from ..outputs import LOCK_FILE, OutputSet, exclusive
 from ..samplers import SparseSample, check_sampler_spec
+from ..timelimit import time_limit
 from .config import FIXED_SETTINGS, EvaluationConfig
 from .edges import edge_metrics
 from .metrics import calibration_metrics, coverage, depth_metrics, evaluation_mask, sample_error
@@ -238,9 +239,18 @@ class RunRecords:
 
 
 def open_backends(config: EvaluationConfig) -> dict:
-    """Backend spec → backend, for every backend of ``config``, once every spec is checked."""
+    """Backend spec → backend, for every backend of ``config``, once every spec is checked.
+
+    A backend from outside geosparse whose factory raises maps to its
+    :class:`~geosparse.errors.PluginError`: its units are recorded as failed, the others run."""
     check_specs(config)
-    return {spec: get_backend(spec) for spec in config.backends}
+    backends = {}
+    for spec in config.backends:
+        try:
+            backends[spec] = get_backend(spec)
+        except PluginError as exc:
+            backends[spec] = exc
+    return backends
 
 
 def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords:
@@ -319,14 +329,7 @@ def _remember_settings(config: EvaluationConfig, out: Path) -> None:
 
 
 def _open(config: EvaluationConfig):
-    try:
-        return open_dataset(config.dataset, **config.dataset_options)
-    except TypeError as exc:
-        if "argument" not in str(exc):
-            raise
-        raise ConfigError(
-            f"dataset {config.dataset!r} does not take the options {config.dataset_options}: {exc}"
-        ) from None
+    return open_dataset(config.dataset, **config.dataset_options)
 
 
 def _select_frames(dataset, config: EvaluationConfig) -> list[tuple[int, str]]:
@@ -359,7 +362,7 @@ def _failure(unit: tuple, exc: BaseException, stage: str) -> dict:
         "status": "failed",
         "stage": stage,
         "error": f"{type(exc).__name__}: {exc}",
-        "traceback": traceback.format_exc(limit=4),
+        "traceback": "".join(traceback.format_exception(exc, limit=4)),
     }
 
 
@@ -408,11 +411,15 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
         t_sample = time.perf_counter() - start
         for unit in group:
             backend = unit[4]
+            if isinstance(backends[backend], Exception):  # a plugin whose factory raised
+                yield _failure(unit, backends[backend], "build")
+                continue
             start = time.perf_counter()
             try:
-                completion = complete_with_uncertainty(
-                    backends[backend], frame.rgb, drawn.depth, frame.intrinsics
-                )
+                with time_limit(config.unit_timeout_s, _too_slow(backend, frame_id)):
+                    completion = complete_with_uncertainty(
+                        backends[backend], frame.rgb, drawn.depth, frame.intrinsics
+                    )
                 t_complete = time.perf_counter() - start
                 metrics = measure_unit(frame, drawn, completion, config.exclude_sampled, config.sample_from)
             except Exception as exc:
@@ -433,11 +440,22 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
             }
 
 
+def _too_slow(backend: str, frame_id: str) -> Callable[[float], BackendTimeoutError]:
+    def error(seconds: float) -> BackendTimeoutError:
+        return BackendTimeoutError(
+            f"backend {backend!r} took longer than {seconds:g} s on frame {frame_id!r}; raise "
+            "--unit-timeout (unit_timeout_s), or make the backend faster"
+        )
+
+    return error
+
+
 # ----------------------------------------------------------------------------- executor job
 def check_specs(config: EvaluationConfig) -> None:
-    """Refuse an unknown sampler or backend, or an option one of them does not declare or a
-    value that does not fit it, before any unit runs and without building anything (no
-    weights load, nothing is drawn)."""
+    """Refuse an unknown dataset, sampler or backend, or an option one of them does not declare
+    or a value that does not fit it, before any unit runs and without building anything (no
+    weights load, nothing is drawn, the dataset is not opened)."""
+    check_dataset_options(config.dataset, config.dataset_options)
     for spec in config.samplers:
         check_sampler_spec(spec)
     for spec in config.backends:

@@ -14,6 +14,7 @@ Importing this package imports the sampler modules, which register their sampler
 
 from . import baselines, given, paper, spatial  # noqa: F401  (they register their samplers)
 from .registry import (
+    SAMPLERS,
     SampleRequest,
     SparseSample,
     available_samplers,
@@ -25,6 +26,7 @@ from .registry import (
 from .spatial import RECOMMENDED_SAMPLER
 
 __all__ = [
+    "SAMPLERS",
     "sample",
     "SparseSample",
     "SampleRequest",

@@ -18,17 +18,19 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
-from ..errors import ConfigError, NotEnoughPixelsError, Remedy, UnknownNameError
+from ..errors import ConfigError, NotEnoughPixelsError, Remedy
 from ..intrinsics import Intrinsics
 from ..normals import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
-from ..options import OptionSpec, Range, check_number, parse_spec
+from ..options import Range, check_number
+from ..registry import Registry
 from ..validation import as_depth, as_rgb, check_intrinsics, check_same_size, check_seed
 
 __all__ = [
+    "SAMPLERS",
     "SparseSample",
     "SampleRequest",
     "sample",
@@ -141,16 +143,14 @@ class SampleRequest:
 
 
 SamplerFn = Callable[..., tuple[np.ndarray, np.ndarray | None]]
+ValueSource = Literal["depth", "given"]
+_VALUE_SOURCES = get_args(ValueSource)
 
 
-@dataclass(frozen=True)
-class _Registered:
-    fn: SamplerFn
-    options: OptionSpec
-    values_from: str
-
-
-_SAMPLERS: dict[str, _Registered] = {}
+#: The samplers: built-in ones, installed packages' ``geosparse.samplers`` entry points, and
+#: ``py:module:function`` (:class:`~geosparse.registry.Registry`). A sampler from outside that
+#: takes its values from the frame's own points sets ``fn.values_from = "given"``.
+SAMPLERS = Registry("sampler", group="geosparse.samplers", skip=2, meta={"values_from": "depth"})
 
 
 def register_sampler(
@@ -163,19 +163,14 @@ def register_sampler(
     says where the depth of the drawn pixels comes from: the dense map (``"depth"``), or
     ``request.given`` for a sampler that picks among the frame's own sparse points.
     """
-    if values_from not in ("depth", "given"):
+    if values_from not in _VALUE_SOURCES:
         raise ValueError(f"values_from must be 'depth' or 'given', got {values_from!r}")
-
-    def decorate(fn: SamplerFn) -> SamplerFn:
-        _SAMPLERS[name] = _Registered(fn, OptionSpec.of(fn, f"sampler {name!r}", skip=2), values_from)
-        return fn
-
-    return decorate
+    return SAMPLERS.register(name, values_from=values_from)
 
 
 def available_samplers() -> list[str]:
-    """Names of the registered samplers."""
-    return sorted(_SAMPLERS)
+    """Names of the registered samplers, with the installed plugins' (none imported)."""
+    return SAMPLERS.names()
 
 
 def check_sampler_spec(spec: str) -> tuple[str, dict]:
@@ -184,8 +179,7 @@ def check_sampler_spec(spec: str) -> tuple[str, dict]:
     spec before it looks at a frame. Raises :class:`~geosparse.errors.UnknownNameError` for an
     unknown sampler and :class:`~geosparse.errors.ConfigError` for an unknown option or a value
     that does not fit."""
-    name, options = parse_spec(str(spec))
-    return name, _registered(name).options.check(options)
+    return SAMPLERS.check(spec)
 
 
 def make_rng(seed=None, rng: np.random.Generator | None = None) -> np.random.Generator:
@@ -239,23 +233,33 @@ def sample(
     -------
     :class:`SparseSample`.
     """
-    name, spec_options = parse_spec(sampler)
-    registered = _registered(name)
-    options = registered.options.check({**spec_options, **options})
+    name, options = SAMPLERS.check(sampler, **options)
+    member = SAMPLERS.member(name)
     request = _build_request(depth, k, intrinsics, rgb, labels, normals, given, allow_fewer, allow_nonfinite)
-    flat, weights = registered.fn(request, make_rng(seed, rng), **options)
+    flat, weights = member(request, make_rng(seed, rng), **options)
     flat = np.asarray(flat, dtype=np.int64)
+    if member.external:
+        _check_draws(flat, request, member.what)
     rows, cols = np.divmod(flat, request.depth.shape[1])
-    source = request.given if registered.values_from == "given" else request.depth
+    values_from = member.meta["values_from"]
+    if values_from == "given" and request.given is None:
+        raise ConfigError(f"{member.what} takes its values from the frame's own points; pass given=...")
+    source = request.given if values_from == "given" else request.depth
     sparse = np.zeros_like(request.depth)
     sparse[rows, cols] = source[rows, cols]
     return SparseSample(sparse, rows, cols, weights, name)
 
 
-def _registered(name: str) -> _Registered:
-    if name not in _SAMPLERS:
-        raise UnknownNameError(f"unknown sampler {name!r}; choose one of {', '.join(available_samplers())}")
-    return _SAMPLERS[name]
+def _check_draws(flat: np.ndarray, request: SampleRequest, what: str) -> None:
+    """A sampler from outside must return distinct in-image flat indices, at most K of them."""
+    size = request.depth.size
+    if flat.ndim != 1 or flat.size > request.k or (flat.size and (flat.min() < 0 or flat.max() >= size)):
+        raise ConfigError(
+            f"{what} returned {flat.size} indices of shape {flat.shape} for k={request.k} (range "
+            f"{flat.min(initial=0)}..{flat.max(initial=0)}); return at most K flat indices in [0, H*W)"
+        )
+    if np.unique(flat).size != flat.size:
+        raise ConfigError(f"{what} returned the same pixel twice; return distinct flat indices")
 
 
 def _build_request(
