@@ -4,6 +4,7 @@ The core (this namespace) needs only NumPy, SciPy, numba and Pillow; PyTorch is 
 only by :mod:`geosparse.torch` and the Marigold-DC backend.
 """
 
+from . import active  # noqa: F401  (registers the active sampler, which uses the backends)
 from .backprojection import backproject
 from .errors import (
     CheckpointError,

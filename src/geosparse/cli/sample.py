@@ -14,6 +14,10 @@ Samplers (``--sampler NAME:key=value,...``):
   min_distance=r); weight=geometry visits reliable pixels first.
 - ``stereo``: the K valid pixels of strongest image gradient (needs --rgb); blur=σ.
 - ``mixture``: draws ∝ (1 − lam)/N + lam·r/Σr, lam ∈ [0, 1] (0 = uniform, 1 = geometry).
+- ``active``: K points in rounds (rounds=4): a reliability-weighted Poisson-disk draw, then
+  where the completion backend (backend=learned, or an ensemble backend=linear+nearest whose
+  disagreement counts) is least sure × reliability, spacing=px apart; needs --rgb; costs
+  rounds − 1 completions.
 - ``given``: K of the points of --given FILE (a dataset's own sparse depth), uniformly, with
   their depth values; K = their number gives exactly them. all=true: all of them, K unused.
 
