@@ -2,20 +2,24 @@
 
 - ``colorization`` with ``solver=multigrid`` (GMRES + the grid multigrid of
   :mod:`geosparse.completion.multigrid`) against the direct sparse solve of the same system;
-- ``linear`` (triangles rasterised on the pixel grid, dense input triangulated only at its
-  holes) against scipy's ``LinearNDInterpolator``.
+- ``linear`` (triangles rasterised on the pixel grid, each hole triangulated from the valid
+  pixels around it) against scipy's ``LinearNDInterpolator`` and against the Delaunay cells of
+  all the valid pixels.
 """
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import sparse as sp
 from scipy.interpolate import LinearNDInterpolator
 from scipy.spatial import Delaunay
 
+from geosparse import fill
 from geosparse.completion import get_backend
 from geosparse.completion import multigrid as mg
 from geosparse.completion.colorization import (
@@ -24,8 +28,9 @@ from geosparse.completion.colorization import (
     colorization_system,
     grey_level,
 )
-from geosparse.completion.interpolation import boundary_pixels, linear_fill, nearest_fill
+from geosparse.completion.interpolation import linear_fill, nearest_fill
 from geosparse.errors import ConfigError
+from geosparse.holes import fill_small_holes, hole_corners, label_holes
 
 
 # ----------------------------------------------------------------------------- frames
@@ -305,11 +310,26 @@ def test_linear_matches_scipy_on_sparse_points(seed, h, w, n):
     n = min(n, h * w // 3)
     sparse.ravel()[rng.choice(h * w, size=n, replace=False)] = rng.uniform(0.5, 5.0, n).astype(np.float32)
     rows, cols = np.nonzero(sparse)
-    if np.linalg.matrix_rank(np.column_stack([rows - rows[0], cols - cols[0]])) < 2:
-        return  # collinear: both fall back to nearest (test_completion checks that)
-    if boundary_pixels(sparse > 0).sum() < n:
-        return  # a point with its 8 neighbours given is not triangulated: the dense-input tests' case
-    np.testing.assert_allclose(linear_fill(sparse), _scipy_linear(sparse), rtol=1e-5)
+    assume(np.linalg.matrix_rank(np.column_stack([rows - rows[0], cols - cols[0]])) >= 2)  # else nearest
+    labels, count = label_holes(sparse > 0)
+    _check_delaunay_values(sparse, linear_fill(sparse))  # the small holes' own triangulation
+    # one hole with every point beside it, triangulated by Qhull (as K = 500 at 640×480 is):
+    # the triangulation of all the points that scipy makes, ties included
+    assume(count == 1 and hole_corners(labels, count)[1].size == n)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(fill, "SMALL_HOLE_CORNERS", 2)
+        np.testing.assert_allclose(linear_fill(sparse), _scipy_linear(sparse), rtol=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_linear_on_more_sparse_points_than_a_small_hole_has_corners_is_scipys(seed):
+    rng = np.random.default_rng(seed)
+    sparse = np.zeros((48, 64), np.float32)
+    n = fill.SMALL_HOLE_CORNERS + 40
+    sparse.ravel()[rng.choice(sparse.size, size=n, replace=False)] = rng.uniform(0.5, 5.0, n)
+    labels, count = label_holes(sparse > 0)
+    assert count == 1 and hole_corners(labels, count)[1].size == n
+    np.testing.assert_allclose(linear_fill(sparse), _scipy_linear(sparse), rtol=1e-6)
 
 
 def test_linear_pixels_on_shared_edges_and_the_hull():
@@ -339,6 +359,42 @@ def _in_circle(a, b, c, d):
     return det * orientation
 
 
+def _check_delaunay_values(sparse, dense):
+    """Every missing pixel inside the hull of the valid ones holds the blend of some Delaunay
+    triangle of all the valid pixels that contains it: a triangle of the corners of its
+    Delaunay cell (the valid pixels on the empty circle of scipy's triangle there, which are
+    all co-circular, so that each of their triangles is Delaunay); outside the hull, the
+    nearest valid pixel. Returns the share of the pixels inside whose cell has four or more
+    corners (where the triangulation is not unique)."""
+    points = np.argwhere(sparse > 0).astype(np.int64)
+    triangulation = Delaunay(points.astype(np.float64))
+    missing = np.argwhere(sparse == 0)
+    simplex = triangulation.find_simplex(missing.astype(np.float64))
+    out = missing[simplex < 0]
+    np.testing.assert_array_equal(dense[tuple(out.T)], nearest_fill(sparse)[tuple(out.T)])
+    cells, ties = {}, 0
+    for (r, c), t in zip(missing[simplex >= 0], simplex[simplex >= 0]):
+        if t not in cells:
+            side = _in_circle(*points[triangulation.simplices[t]], points)
+            assert not (side > 0).any()
+            cells[t] = points[side == 0]
+        cell = cells[t]
+        ties += len(cell) > 3
+        options = []
+        for a, b, q in itertools.combinations(cell, 3):
+            area = (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0])
+            if area == 0:
+                continue
+            wa = ((q[0] - b[0]) * (c - b[1]) - (q[1] - b[1]) * (r - b[0])) / area
+            wb = ((a[0] - q[0]) * (c - q[1]) - (a[1] - q[1]) * (r - q[0])) / area
+            if min(wa, wb, 1 - wa - wb) >= -1e-12:
+                options.append(
+                    wa * sparse[tuple(a)] + wb * sparse[tuple(b)] + (1 - wa - wb) * sparse[tuple(q)]
+                )
+        assert np.min(np.abs(np.array(options) - dense[r, c])) <= 1e-5 * dense[r, c], (r, c)
+    return ties / max(1, int((simplex >= 0).sum()))
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_linear_on_dense_input_interpolates_in_delaunay_triangles_of_all_points(seed):
     rng = np.random.default_rng(seed)
@@ -347,42 +403,82 @@ def test_linear_on_dense_input_interpolates_in_delaunay_triangles_of_all_points(
     holes = rng.random((h, w)) < [0.05, 0.2, 0.5][seed % 3]
     holes[rng.integers(0, h), :] = seed % 2 == 0  # a missing row reaching both borders, sometimes
     sparse = np.where(holes, 0, depth).astype(np.float32)
+    ties = _check_delaunay_values(sparse, linear_fill(sparse))
+    assert ties > 0  # the grid's co-circular cells are exercised
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    h=st.integers(3, 30),
+    w=st.integers(3, 30),
+    share=st.sampled_from([0.03, 0.3, 0.7, 0.9, 0.97]),
+    blobs=st.integers(0, 3),
+)
+def test_linear_fills_any_mix_of_holes_from_delaunay_triangles(seed, h, w, share, blobs):
+    rng = np.random.default_rng(seed)
+    known = rng.random((h, w)) < share
+    rows, cols = np.mgrid[0:h, 0:w]
+    for _ in range(blobs):  # round holes: many co-circular corners
+        r0, c0, radius = rng.integers(0, h), rng.integers(0, w), rng.integers(1, 6)
+        known &= (rows - r0) ** 2 + (cols - c0) ** 2 > radius**2
+    sparse = np.where(known, rng.uniform(0.5, 5.0, (h, w)), 0).astype(np.float32)
+    r, c = np.nonzero(known)
+    assume(r.size >= 3 and np.linalg.matrix_rank(np.column_stack([r - r[0], c - c[0]])) >= 2)
     dense = linear_fill(sparse)
-    # 1. what was triangulated: the valid pixels next to a hole or the border, no more
-    subset = boundary_pixels(sparse > 0)
-    assert subset.sum() < (sparse > 0).sum() or holes.mean() > 0.4
-    rows, cols = np.nonzero(subset)
-    points = np.column_stack([rows, cols]).astype(np.int64)
+    np.testing.assert_array_equal(dense[known], sparse[known])
+    _check_delaunay_values(sparse, dense)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_delaunay_corners_of_a_hole_are_the_valid_pixels_beside_it(seed):
+    # the fact the hole-wise triangulation rests on, on scipy's triangulation of all the points
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(10, 40, 2)
+    known = rng.random((h, w)) < [0.1, 0.5, 0.8, 0.95][seed]
+    points = np.argwhere(known)
     triangulation = Delaunay(points.astype(np.float64))
-    hr, hc = np.nonzero(holes)
-    simplex = triangulation.find_simplex(np.column_stack([hr, hc]).astype(np.float64))
-    values = LinearNDInterpolator(triangulation, sparse[rows, cols].astype(np.float64))(
-        np.column_stack([hr, hc])
-    )
-    inside = simplex >= 0
-    np.testing.assert_allclose(dense[hr[inside], hc[inside]], values[inside], rtol=1e-5)
-    # 2. every triangle used is a Delaunay triangle of all valid pixels (empty circumcircle),
-    # and where no other pixel lies on its circle (a unique triangulation) the value is scipy's
-    everything = np.argwhere(sparse > 0).astype(np.int64)
-    full = _scipy_linear(sparse)
-    for t in np.unique(simplex[inside]):
-        a, b, c = points[triangulation.simplices[t]]
-        test = _in_circle(a, b, c, everything)
-        assert not (test > 0).any()
-        if (test == 0).sum() == 3:
-            mine = inside & (simplex == t)
-            np.testing.assert_allclose(dense[hr[mine], hc[mine]], full[hr[mine], hc[mine]], rtol=1e-5)
-    # 3. outside the hull: the nearest valid pixel, as before
-    np.testing.assert_array_equal(
-        dense[hr[~inside], hc[~inside]], nearest_fill(sparse)[hr[~inside], hc[~inside]]
-    )
+    labels, count = label_holes(known)
+    start, corners = hole_corners(labels, count)
+    beside = {k: set(corners[start[k] : start[k + 1]].tolist()) for k in range(1, count + 1)}
+    missing = np.argwhere(~known)
+    simplex = triangulation.find_simplex(missing.astype(np.float64))
+    for (r, c), t in zip(missing[simplex >= 0], simplex[simplex >= 0]):
+        flat = {int(a * w + b) for a, b in points[triangulation.simplices[t]]}
+        assert flat <= beside[labels[r, c]]
 
 
-def test_boundary_pixels():
-    known = np.ones((5, 6), bool)
-    known[2, 3] = False
-    expected = np.zeros((5, 6), bool)
-    expected[[0, -1], :] = expected[:, [0, -1]] = True
-    expected[1:4, 2:5] = True
-    expected[2, 3] = False
-    np.testing.assert_array_equal(boundary_pixels(known), expected)
+def test_hole_corners_are_the_valid_4_neighbours_of_each_hole():
+    rng = np.random.default_rng(3)
+    known = rng.random((17, 23)) < 0.6
+    labels, count = label_holes(known)
+    start, corners = hole_corners(labels, count)
+    padded = np.pad(labels, 1)
+    for k in range(1, count + 1):
+        near = np.zeros_like(known)
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            near |= padded[1 + dr : 1 + dr + 17, 1 + dc : 1 + dc + 23] == k
+        np.testing.assert_array_equal(corners[start[k] : start[k + 1]], np.flatnonzero(near & known))
+    assert start[1] == 0 and start[-1] == corners.size
+
+
+def test_small_holes_triangulate_co_circular_corners_once():
+    # a single missing pixel: its 4 neighbours are co-circular (either diagonal is Delaunay) and
+    # the pixel lies on both diagonals, so it gets the mean of one opposite pair; a 3×3 hole's
+    # 12 corners: every pixel inside gets a blend of its Delaunay cell, each written once
+    for size, expected in ((1, {2.0, 3.0}), (3, None)):
+        sparse = np.zeros((size + 4, size + 4), np.float32)
+        sparse[1 : size + 3, 1 : size + 3] = 1 + np.arange((size + 2) ** 2).reshape(size + 2, size + 2) % 7
+        sparse[2 : size + 2, 2 : size + 2] = 0
+        if size == 1:
+            sparse[1, 2], sparse[3, 2], sparse[2, 1], sparse[2, 3] = 1.0, 3.0, 2.0, 4.0
+        labels, count = label_holes(sparse > 0)
+        start, corners = hole_corners(labels, count)
+        out = np.zeros_like(sparse)
+        done = fill_small_holes(start, corners, labels, sparse.ravel().astype(np.float64), 64, out)
+        assert done[1:].all()
+        inner = labels == labels[2, 2]
+        assert (out[inner] > 0).all()
+        if expected:
+            assert float(out[2, 2]) in expected
+        _check_delaunay_values(sparse, np.where(inner, out, linear_fill(sparse)))

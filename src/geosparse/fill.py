@@ -12,31 +12,15 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import Delaunay, QhullError
 
-__all__ = ["nearest_fill", "linear_fill", "boundary_pixels"]
+from .holes import SMALL_HOLE_CORNERS, fill_small_holes, hole_corners, label_holes
+
+__all__ = ["nearest_fill", "linear_fill"]
 
 
 def nearest_fill(sparse: np.ndarray) -> np.ndarray:
     """(H, W) float32: every pixel takes the value of its nearest positive pixel (Euclidean)."""
     _, (rows, cols) = ndimage.distance_transform_edt(sparse <= 0, return_indices=True)
     return sparse[rows, cols]
-
-
-@numba.njit(cache=True)
-def boundary_pixels(known: np.ndarray) -> np.ndarray:
-    """(H, W) bool: the known pixels with at least one of their 8 neighbours unknown or outside
-    the image (all of them when the known pixels are sparse)."""
-    h, w = known.shape
-    out = np.zeros((h, w), dtype=np.bool_)
-    for i in range(h):
-        for j in range(w):
-            if not known[i, j]:
-                continue
-            for o in range(9):
-                ni, nj = i + o // 3 - 1, j + o % 3 - 1
-                if not (0 <= ni < h and 0 <= nj < w) or not known[ni, nj]:
-                    out[i, j] = True
-                    break
-    return out
 
 
 @numba.njit(cache=True, inline="always")
@@ -66,10 +50,10 @@ def _span(ax, ay, bx, by, owns, y, lo, hi):
 
 
 @numba.njit(cache=True)
-def _rasterise(simplices, neighbours, cols, rows, values, known, out):
+def _rasterise(simplices, neighbours, cols, rows, values, labels, target, out):
     """Write into ``out`` (H, W) float32 the barycentric blend of each triangle's corners at
-    the unknown pixels it covers; every pixel inside the hull is covered by exactly one
-    triangle (vertices and pixels are integers, so the edge tests are exact)."""
+    the pixels labelled ``target`` it covers; every pixel inside the hull is covered by exactly
+    one triangle (vertices and pixels are integers, so the edge tests are exact)."""
     n = simplices.shape[0]
     area = np.empty(n, dtype=np.int64)
     for t in range(n):
@@ -95,7 +79,7 @@ def _rasterise(simplices, neighbours, cols, rows, values, known, out):
             lo, hi = _span(bx, by, cx, cy, own_bc, y, lo, hi)
             lo, hi = _span(cx, cy, ax, ay, own_ca, y, lo, hi)
             for x in range(lo, hi + 1):
-                if known[y, x]:
+                if labels[y, x] != target:
                     continue
                 wa = _edge(bx, by, cx, cy, x, y)
                 wb = _edge(cx, cy, ax, ay, x, y)
@@ -108,32 +92,42 @@ def linear_fill(sparse: np.ndarray, nearest: np.ndarray | None = None) -> np.nda
     pixels; the nearest positive pixel outside their convex hull, or everywhere when fewer than
     three or all collinear. Positive pixels keep their values.
 
-    Only the positive pixels next to a missing one (or to the image border) are triangulated:
-    every Delaunay triangle of all the positive pixels that covers a missing pixel has its
-    corners among them (a corner whose 8 neighbours are all positive has a circumcircle of
-    radius < 0.77 px, whose triangle holds no other pixel), and it is a Delaunay triangle of
-    the subset as well (its empty circle stays empty), so the missing pixels get the same
-    triangles — where the triangulation is unique: with four or more co-circular corners, as on
-    the pixel grid, either diagonal is Delaunay and the choice is Qhull's. For sparse input
-    the subset is all of them, in the same order: the same triangulation as scipy's
-    ``LinearNDInterpolator`` on the points.
+    Each hole (4-connected component of missing pixels) is filled from the Delaunay
+    triangulation of the positive pixels 4-adjacent to it alone (:mod:`geosparse.holes` shows
+    that its pixels get the triangles of all the positive pixels): with Qhull for holes of more
+    than :data:`~geosparse.holes.SMALL_HOLE_CORNERS` such pixels, directly for the others.
+    Where the triangulation is unique the result is that of scipy's ``LinearNDInterpolator``
+    on all the positive pixels; with four or more co-circular corners, as on the pixel grid,
+    every triangulation of them is Delaunay and the choice may differ (the first corner in raster
+    order for the small holes, Qhull's for the large ones). Sparse input of more than 64 points (one
+    hole, every point a corner) gets Qhull's triangulation of all the points, as
+    ``LinearNDInterpolator`` does: the same result, ties included.
     ``nearest``, if given, is this map's :func:`nearest_fill` (saves recomputing it).
     """
     sparse = np.ascontiguousarray(sparse, dtype=np.float32)
     known = sparse > 0
     dense = nearest_fill(sparse) if nearest is None else np.array(nearest, dtype=np.float32)
-    if known.all():
+    if known.all() or known.sum() < 3:
         return dense
-    rows, cols = np.nonzero(boundary_pixels(known))
-    if rows.size < 3:
-        return dense
+    labels, count = label_holes(known)
+    corner_start, corners = hole_corners(labels, count)
+    values = sparse.ravel().astype(np.float64)
+    w = sparse.shape[1]
+    done = fill_small_holes(corner_start, corners, labels, values, SMALL_HOLE_CORNERS, dense)
+    for k in np.flatnonzero(~done[1:]) + 1:
+        flat = corners[corner_start[k] : corner_start[k + 1]]
+        _fill_by_qhull(flat // w, flat % w, values[flat], labels, int(k), dense)
+    return dense
+
+
+def _fill_by_qhull(rows, cols, values, labels, target, out):
+    """Rasterise Qhull's Delaunay triangulation of the corners (rows, cols) with their values
+    onto the pixels of ``out`` labelled ``target`` (nothing when the corners are collinear)."""
     try:
         triangulation = Delaunay(np.column_stack([rows, cols]).astype(np.float64))
     except QhullError:  # all points on one line: no triangle to interpolate in
-        return dense
-    values = sparse[rows, cols].astype(np.float64)
+        return
     _rasterise(
         triangulation.simplices, triangulation.neighbors, cols.astype(np.int64), rows.astype(np.int64),
-        values, known, dense,
+        values, labels, target, out,
     )  # fmt: skip
-    return dense
