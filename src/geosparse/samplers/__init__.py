@@ -8,11 +8,12 @@
 - :mod:`.spatial`: ``stratified`` and ``poisson-disk``.
 - :mod:`.baselines`: ``bernoulli``, ``stereo`` and ``mixture``.
 - :mod:`.given`: ``given``, the frame's own sparse points (a dataset's hints, LiDAR, ...).
+- :mod:`.lidar`: ``lidar``, the returns of a rotating multi-beam LiDAR's scan (:mod:`.lidar_scan`).
 
 Importing this package imports the sampler modules, which register their samplers.
 """
 
-from . import baselines, given, paper, spatial  # noqa: F401  (they register their samplers)
+from . import baselines, given, lidar, paper, spatial  # noqa: F401  (they register their samplers)
 from .registry import (
     SAMPLERS,
     SampleRequest,
