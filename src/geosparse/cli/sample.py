@@ -18,6 +18,9 @@ Samplers (``--sampler NAME:key=value,...``):
   where the completion backend (backend=learned, or an ensemble backend=linear+nearest whose
   disagreement counts) is least sure × reliability, spacing=px apart; needs --rgb; costs
   rounds − 1 completions.
+- ``lidar``: the returns of a rotating multi-beam LiDAR's scan (beams=64, vfov=-24.9:2.0,
+  hres=0.17 degrees, min_range, max_range, offset=X:Y:Z metres, pitch, phase, dropout,
+  weight=geometry: drop-out ∝ 1 − reliability); K of them, all=true: every one.
 - ``given``: K of the points of --given FILE (a dataset's own sparse depth), uniformly, with
   their depth values; K = their number gives exactly them. all=true: all of them, K unused.
 

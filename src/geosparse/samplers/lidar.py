@@ -1,12 +1,13 @@
 """``lidar``: the points a rotating multi-beam LiDAR would return, projected into the camera.
 
-``lidar:beams=64,vfov=-24.9:2.0,hres=0.08,...`` scans the frame's depth map with the rig of
+``lidar:beams=64,vfov=-24.9:2.0,hres=0.17,...`` scans the frame's depth map with the rig of
 :mod:`.lidar_scan` (rows of points along the beams' elevation lines, one point per azimuth step,
 range limits, occlusion by nearer surfaces, the LiDAR's offset and pitch in the camera frame)
 and returns the pixels hit, with the depth map's values. Options:
 
 - ``beams`` (64), ``vfov=LOW:HIGH`` (``-24.9:2.0`` degrees, lowest to highest beam: the
-  Velodyne HDL-64E of KITTI), ``hres`` (azimuth step, 0.08 degrees), ``min_range`` (0 m),
+  Velodyne HDL-64E of KITTI), ``hres`` (azimuth step, 0.17 degrees: the HDL-64E's 1.33 million
+  points a second at KITTI's 10 turns a second over 64 lasers; 0.08–0.09 at 5 Hz), ``min_range`` (0 m),
   ``max_range`` (120 m), ``offset=X:Y:Z`` (the LiDAR's origin in the camera frame, metres;
   ``0:0:0``), ``pitch`` (degrees, positive tilts the LiDAR down; 0);
 - ``phase``: the azimuth of the first firing, degrees; by default drawn uniformly in
@@ -72,7 +73,7 @@ Probability = Annotated[float, Range(0, 1)]
 def rig_from_options(
     beams: int = 64,
     vfov: str = "-24.9:2.0",
-    hres: float = 0.08,
+    hres: float = 0.17,
     min_range: float = 0.0,
     max_range: float = 120.0,
     offset: str = "0:0:0",
@@ -89,7 +90,7 @@ def _lidar(
     *,
     beams: Annotated[int, Range(1)] = 64,
     vfov: Annotated[str, VFOV] = "-24.9:2.0",
-    hres: Annotated[float, POSITIVE] = 0.08,
+    hres: Annotated[float, POSITIVE] = 0.17,
     min_range: Annotated[float, Range(0)] = 0.0,
     max_range: Annotated[float, POSITIVE] = 120.0,
     offset: Annotated[str, OFFSET] = "0:0:0",

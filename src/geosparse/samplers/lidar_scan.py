@@ -55,7 +55,7 @@ class LidarRig:
 
     beams: int = 64
     vfov: tuple[float, float] = (-24.9, 2.0)
-    azimuth_step: float = 0.08
+    azimuth_step: float = 0.17
     min_range: float = 0.0
     max_range: float = 120.0
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
