@@ -9,6 +9,7 @@ import pytest
 from PIL import Image
 
 from geosparse.cli import main
+from geosparse.datasets import open_dataset
 from geosparse.errors import ConfigError
 from geosparse.io import DEPTH_RANGES, DepthScaleWarning, depth_range, load_depth
 
@@ -169,3 +170,19 @@ def test_cli_remedy_names_the_flag_the_user_gave(tmp_path, capsys):
         tmp_path / "s.npy",
     )
     assert code == 2 and "leave out --input-depth-scale" in err
+
+
+def test_rgbd_folder_is_told_the_sensor_range(tmp_path):
+    frame = tmp_path / "street"
+    frame.mkdir()
+    _png(frame / "depth.png", _street(), 256.0)
+    Image.fromarray(np.zeros((48, 64, 3), np.uint8)).save(frame / "color.png")
+    (frame / "camera.json").write_text('{"depth_scale": 256, "intrinsics": "60,60,31.5,23.5"}')
+    with pytest.warns(DepthScaleWarning, match="0.2-10 m"):
+        open_dataset("rgbd-folder", path=frame)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        depth = open_dataset("rgbd-folder", path=frame, depth_range="outdoor")[0].depth
+    np.testing.assert_allclose(depth, _street(), atol=0.5 / 256)
+    with pytest.raises(ConfigError, match="depth range 'street'"):
+        open_dataset("rgbd-folder", path=frame, depth_range="street")

@@ -402,7 +402,7 @@ def test_h5_frames_are_channels_last_metres_with_the_nyu_camera(h5_root):
     assert marigold.eval_mask is not None and not marigold.eval_mask.all()
 
 
-def test_h5_other_sizes_need_intrinsics_and_bad_files_are_refused(tmp_path):
+def test_h5_other_sizes_need_intrinsics_and_bad_files_are_refused(tmp_path, monkeypatch):
     rgb, depth = h5_arrays(0, 12, 16)
     write_h5(tmp_path / "small" / "a.h5", rgb, depth)
     with pytest.raises(IntrinsicsError, match="16x12, not the 640x480"):
@@ -427,6 +427,10 @@ def test_h5_other_sizes_need_intrinsics_and_bad_files_are_refused(tmp_path):
             bad[index]
     with pytest.raises(DepthFileError, match="has no val/ folder"):
         open_dataset("nyu-h5", path=tmp_path / "small", split="val")
+    monkeypatch.setenv("GEOSPARSE_MAX_PIXELS", "100")  # 16×12 = 192 pixels
+    with pytest.raises(DepthFileError, match="more than the limit of 100"):
+        open_dataset("nyu-h5", path=tmp_path / "small", intrinsics="10,10,7.5,5.5")[0]
+    monkeypatch.delenv("GEOSPARSE_MAX_PIXELS")
     (tmp_path / "empty").mkdir()
     with pytest.raises(DepthFileError, match="no .h5 files"):
         open_dataset("nyu-h5", path=tmp_path / "empty")

@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import ConfigError, DepthFileError, IntrinsicsError
 from ..intrinsics import Intrinsics
 from ..io import PNG_DEFAULT_SCALE, load_depth, load_rgb
+from ..io import depth_range as io_depth_range
 from ..validation import as_rgb
 from .protocols import LazyFrames
 from .registry import Frame, register_dataset
@@ -65,6 +66,7 @@ def open_rgbd_folder(
     protocol: str = "full",
     eigen_crop: bool = False,
     known_cameras: bool = True,
+    depth_range: str = "indoor",
 ) -> LazyFrames:
     """Frames of an RGB-D folder (see the module doc for layouts and camera precedence).
 
@@ -75,7 +77,10 @@ def open_rgbd_folder(
     intrinsics : preset, file, or ``"fx,fy,cx,cy"`` for frames without a camera file.
     protocol, eigen_crop : see :mod:`geosparse.datasets.protocols`.
     known_cameras : use :data:`KNOWN_CAMERAS` for folders named like the sample frames.
+    depth_range : the median depth the sensor sees, for the check of the depth scale
+        (:func:`~geosparse.io.depth_range`: ``indoor``, ``outdoor`` or ``"LO:HI"`` metres).
     """
+    plausible = io_depth_range(depth_range)
     root = Path(path)
     if not root.is_dir():
         raise DepthFileError(f"rgbd-folder path {root} is not a folder")
@@ -92,7 +97,9 @@ def open_rgbd_folder(
         f = files[frame_id]
         frame_scale, frame_intr = _camera_for(f, root_camera, scale, default_intrinsics, known_cameras)
         # .npy depth is float metres already; the scale is for integer PNG units
-        depth = load_depth(f.depth, None if f.depth.suffix.lower() == ".npy" else frame_scale)
+        depth = load_depth(
+            f.depth, None if f.depth.suffix.lower() == ".npy" else frame_scale, plausible=plausible
+        )
         rgb = as_rgb(load_rgb(f.color), depth)
         frame_intr.check_image(depth.shape)
         return Frame(frame_id, rgb, depth, depth, frame_intr, extra={"source": str(f.depth.parent)})
