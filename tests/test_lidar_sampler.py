@@ -4,6 +4,7 @@ nearer panel; its randomness, drop-out and errors like every sampler's."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -293,3 +294,19 @@ def test_cli_sample_lidar(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert code == 0, err
     assert np.count_nonzero(np.load(tmp_path / "s.npy")) == 30
+
+
+def test_evaluate_records_every_return_of_the_scan(tmp_path):
+    """``evaluate`` with ``lidar:all=true``: each record's k_drawn is the scan's count on its frame."""
+    spec = "lidar:beams=32,vfov=-20:10,hres=0.5,phase=0.1,all=true"
+    out = tmp_path / "out"
+    argv = ["evaluate", "--dataset", "synthetic", "--frames", "2", "--dataset-option", "width=160"]
+    argv += ["--dataset-option", "height=120", "--samplers", spec, "--k", "100", "--seeds", "0"]
+    argv += ["--backend", "nearest", "--no-progress", "--no-plots", "--out", str(out)]
+    assert main(argv) == 0
+    records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    dataset = gs.datasets.open_dataset("synthetic", frames=2, width=160, height=120)
+    rig = LidarRig(beams=32, vfov=(-20.0, 10.0), azimuth_step=0.5)
+    for record, frame in zip(sorted(records, key=lambda r: r["frame"]), sorted(dataset, key=lambda f: f.id)):
+        assert record["frame"] == frame.id and record["status"] == "ok"
+        assert record["k_drawn"] == scan(frame.depth, frame.intrinsics, rig, 0.1).flat.size > 100
