@@ -20,7 +20,7 @@ from scipy.interpolate import LinearNDInterpolator
 from scipy.spatial import Delaunay
 
 from geosparse import fill
-from geosparse.completion import get_backend
+from geosparse.completion import colorization, get_backend
 from geosparse.completion import multigrid as mg
 from geosparse.completion.colorization import (
     affinity_weights,
@@ -482,3 +482,27 @@ def test_small_holes_triangulate_co_circular_corners_once():
         if expected:
             assert float(out[2, 2]) in expected
         _check_delaunay_values(sparse, np.where(inner, out, linear_fill(sparse)))
+
+
+# ----------------------------------------------------------------------------- per-frame cache
+def test_colorization_shares_the_image_affinities_between_the_units_of_a_frame():
+    rgb, sparse = _scene(20, 24, 30, seed=4)
+    weights = colorization.frame_weights(rgb)
+    assert colorization.frame_weights(rgb.copy()) is weights  # same content: computed once
+    grey = grey_level(rgb)
+    unnormalised = affinity_weights(grey)
+    np.testing.assert_allclose(weights, unnormalised / unnormalised.sum(axis=2, keepdims=True), rtol=1e-15)
+    for a, b in zip(
+        colorization_system(grey, sparse, weights), colorization_system(grey, sparse), strict=True
+    ):
+        np.testing.assert_array_equal(a, b)
+    changed = rgb.copy()
+    changed[3, 5] = 255 - changed[3, 5]  # one pixel: another image, other affinities
+    assert not np.array_equal(colorization.frame_weights(changed), weights)
+    for spec in ("colorization", "colorization:solver=direct"):
+        backend = get_backend(spec)
+        first = backend.complete(rgb, sparse)
+        other = backend.complete(changed, sparse)
+        np.testing.assert_array_equal(backend.complete(rgb, sparse), first)
+        np.testing.assert_array_equal(get_backend(spec).complete(changed, sparse), other)
+        assert not np.array_equal(first, other)

@@ -81,7 +81,20 @@ def test_records_cover_the_grid_and_report_is_written(tmp_path):
     assert "error_vs_k_linear.png" in figures and "qualitative_f0_nearest_k10.png" in figures
     md = (tmp_path / "summary.md").read_text()
     assert "| K | uniform MAE | uniform RMSE | geometry MAE | geometry RMSE |" in md and "Wilcoxon" in md
-    assert json.loads((tmp_path / "run.json").read_text())["units"]["in_grid"] == 48
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["units"]["in_grid"] == 48
+    # every stage of every unit is timed; run.json sums them up per backend
+    stages = ("normals", "sample", "complete", "measure")
+    assert all(r[f"time_{stage}_s"] >= 0 for r in records for stage in stages)
+    linear = [r for r in records if r["backend"] == "linear"]
+    timing = run["seconds_per_unit"]["linear"]
+    assert timing["units"] == len(linear) == 24
+    for stage in stages:
+        values = [r[f"time_{stage}_s"] for r in linear]
+        assert timing[f"mean_{stage}_s"] == pytest.approx(np.mean(values), rel=1e-9)
+        assert timing[f"median_{stage}_s"] == pytest.approx(np.median(values), rel=1e-9)
+    assert run["mean_seconds_per_unit"]["linear"]["mean_complete_s"] == timing["mean_complete_s"]
+    assert run["executor"]["name"] == "local" and run["executor"]["workers"] == 1  # 48 units: here
 
 
 def test_resume_skips_finished_units(tmp_path):

@@ -151,8 +151,9 @@ def test_every_kind_is_one_registry_and_ray_is_not_loaded_to_list_executors():
     ]
     assert {"local", "ray"} <= set(EXECUTORS.names())
     assert isinstance(EXECUTORS.build("local"), LocalExecutor)
-    with pytest.raises(ConfigError, match="unknown option workers for executor 'local'; it takes no options"):
-        EXECUTORS.check("local:workers=2")
+    assert EXECUTORS.build("local:workers=2").workers == 2
+    with pytest.raises(ConfigError, match="unknown option gpus for executor 'local'"):
+        EXECUTORS.check("local:gpus=2")
     assert PROTOCOLS.names() == ["full", "marigold-dc-nyu"]
 
 

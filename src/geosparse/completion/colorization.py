@@ -44,6 +44,7 @@ CG, is a different system with a 5×5 stencil; its direct solve took 49 s, so it
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -63,6 +64,7 @@ __all__ = [
     "colorization_affinity",
     "affinity_weights",
     "colorization_system",
+    "frame_weights",
     "grey_level",
 ]
 
@@ -162,38 +164,82 @@ def affinity_weights(grey: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _system(grey, values):
-    """The kernel of :func:`colorization_system` (values: the sparse depth, 0 = unknown)."""
+def _normalised_weights(grey):
+    """(H, W, 9) float64 w_rs: :func:`affinity_weights` divided by their sum over the 9."""
     h, w = grey.shape
+    weights = np.zeros((h, w, 9))
+    affinities = np.zeros(9)
+    for i in range(h):
+        for j in range(w):
+            _pixel_affinities(grey, i, j, affinities)
+            total = affinities.sum()
+            for o in range(9):
+                weights[i, j, o] = affinities[o] / total
+    return weights
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _system(weights, values):
+    """The kernel of :func:`colorization_system` (weights: :func:`_normalised_weights`; values:
+    the sparse depth, 0 = unknown)."""
+    h, w = values.shape
     stencil = np.zeros((h, w, 9))
     rhs = np.zeros((h + 2, w + 2))
-    affinities = np.zeros(9)
     for i in range(h):
         for j in range(w):
             row = stencil[i, j]
             row[4] = 1.0
             if values[i, j] > 0:
                 continue
-            _pixel_affinities(grey, i, j, affinities)
-            total = affinities.sum()
             for o in range(9):
-                if o == 4 or affinities[o] == 0.0:
+                if o == 4 or weights[i, j, o] == 0.0:
                     continue
                 neighbour = values[i + o // 3 - 1, j + o % 3 - 1]
                 if neighbour > 0:
-                    rhs[i + 1, j + 1] += affinities[o] / total * neighbour
+                    rhs[i + 1, j + 1] += weights[i, j, o] * neighbour
                 else:
-                    row[o] = -affinities[o] / total
+                    row[o] = -weights[i, j, o]
     return stencil, rhs
 
 
-def colorization_system(grey: np.ndarray, sparse_depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+class _FrameCache:
+    """What a frame's units share: the image's grey level, its normalised affinities and (for
+    the direct solver) the sparse Laplacian, for the last image seen, keyed by its content
+    (a 128-bit BLAKE2 digest, ≈ 1 ms at 640×480), so that the units of a frame (every K,
+    sampler and seed) compute them once and a changed image is never served stale ones."""
+
+    def __init__(self):
+        self._key, self._entry = None, {}
+
+    def get(self, rgb: np.ndarray, name: str, make):
+        rgb = np.ascontiguousarray(rgb)
+        key = (rgb.shape, rgb.dtype.str, hashlib.blake2b(rgb.data, digest_size=16).digest())
+        if key != self._key:
+            self._key, self._entry = key, {}
+        if name not in self._entry:
+            self._entry[name] = make()
+        return self._entry[name]
+
+
+_FRAME = _FrameCache()
+
+
+def frame_weights(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 9) float64 normalised affinities w_rs of the image (cached per image)."""
+    return _FRAME.get(rgb, "weights", lambda: _normalised_weights(grey_level(rgb)))
+
+
+def colorization_system(
+    grey: np.ndarray, sparse_depth: np.ndarray, weights=None
+) -> tuple[np.ndarray, np.ndarray]:
     """The system L_uu u = −L_uk k on the pixel grid, as a stencil for :mod:`.multigrid`.
 
     Parameters
     ----------
     grey : (H, W) float64 grey level in [0, 1].
     sparse_depth : (H, W) float32 metres, 0 = unknown.
+    weights : (H, W, 9) float64, optional
+        The normalised affinities of ``grey`` when already computed (:func:`frame_weights`).
 
     Returns
     -------
@@ -202,7 +248,9 @@ def colorization_system(grey: np.ndarray, sparse_depth: np.ndarray) -> tuple[np.
     rhs : (H + 2, W + 2) float64 with a zero border: −L_uk k = Σ_known s w_rs k_s at unknown
         pixels, 0 at known ones.
     """
-    return _system(np.ascontiguousarray(grey, dtype=np.float64), np.ascontiguousarray(sparse_depth))
+    if weights is None:
+        weights = _normalised_weights(np.ascontiguousarray(grey, dtype=np.float64))
+    return _system(weights, np.ascontiguousarray(sparse_depth))
 
 
 @register_backend("colorization")
@@ -219,7 +267,9 @@ class ColorizationBackend:
     with 500 points on one thread: ≈ 0.6 s with ``multigrid`` (≈ 0.1 s at 304×228),
     8.5–12 s with ``direct`` (≈ 1 s at 304×228; the LU grows faster than linearly), 60–90 s
     with ``bicgstab``. Peak memory at 640×480: ≈ 170 MB for ``multigrid`` (the hierarchy and 31
-    Krylov vectors), ≈ 1 GB for ``direct``.
+    Krylov vectors), ≈ 1 GB for ``direct``. What depends on the image alone (its affinities,
+    and the Laplacian for ``direct``/``bicgstab``) is computed once per image and kept for the
+    last image seen (≈ 22 MB at 640×480; :func:`frame_weights`), so the units of a frame share it.
     """
 
     name = "colorization"
@@ -233,10 +283,14 @@ class ColorizationBackend:
     def complete(self, rgb, sparse_depth, intrinsics=None) -> np.ndarray:
         rgb, sparse_depth = check_inputs(rgb, sparse_depth)
         if self.solver == "multigrid":
-            return self._solve_multigrid(grey_level(rgb), sparse_depth)
+            return self._solve_multigrid(frame_weights(rgb), sparse_depth)
         known = sparse_depth.ravel() > 0
         values = sparse_depth.ravel().astype(np.float64)
-        laplacian = sparse.identity(known.size, format="csr") - colorization_affinity(grey_level(rgb))
+        laplacian = _FRAME.get(
+            rgb,
+            "laplacian",
+            lambda: sparse.identity(known.size, format="csr") - colorization_affinity(grey_level(rgb)),
+        )
         rows = laplacian[~known]
         system = rows[:, ~known].tocsc()
         rhs = -(rows[:, known] @ values[known])
@@ -248,9 +302,9 @@ class ColorizationBackend:
         dense[~known] = unknown
         return dense.reshape(sparse_depth.shape).astype(np.float32)
 
-    def _solve_multigrid(self, grey: np.ndarray, sparse_depth: np.ndarray) -> np.ndarray:
+    def _solve_multigrid(self, weights: np.ndarray, sparse_depth: np.ndarray) -> np.ndarray:
         known = sparse_depth > 0
-        stencil, rhs = colorization_system(grey, sparse_depth)
+        stencil, rhs = _system(weights, sparse_depth)
         hierarchy = multigrid.build_hierarchy(stencil, known)
         shape = rhs.shape
 

@@ -366,17 +366,29 @@ def _versions() -> dict:
     return found
 
 
+#: The timed stages of a unit, in its record as ``time_<stage>_s``: the frame's normals (shared
+#: by its units), the draw (shared by the backends completing it), the completion, the metrics.
+TIMED_STAGES = ("normals", "sample", "complete", "measure")
+
+
 def _timings(records: list[dict]) -> dict:
-    """Mean seconds per unit of each backend (completion) and of sampling, over ok records."""
+    """Backend → ``units`` (ok records) and ``mean_<stage>_s``, ``median_<stage>_s`` of every
+    stage of :data:`TIMED_STAGES` over its ok records (NaN where no record has the stage)."""
     timings: dict[str, dict] = {}
     for r in records:
         if r.get("status") == "ok":
-            t = timings.setdefault(r["backend"], {"complete": [], "sample": [], "normals": []})
+            t = timings.setdefault(r["backend"], {stage: [] for stage in TIMED_STAGES})
             for stage in t:
-                t[stage].append(r.get(f"time_{stage}_s", math.nan))
-    return {
-        b: {f"mean_{stage}_s": float(np.nanmean(v)) for stage, v in t.items()} for b, t in timings.items()
-    }
+                value = r.get(f"time_{stage}_s")
+                t[stage].append(math.nan if value is None else float(value))
+    out = {}
+    for backend, t in timings.items():
+        out[backend] = {"units": len(t["complete"])}
+        for stage, values in t.items():
+            known = [v for v in values if math.isfinite(v)]
+            out[backend][f"mean_{stage}_s"] = float(np.mean(known)) if known else math.nan
+            out[backend][f"median_{stage}_s"] = float(np.median(known)) if known else math.nan
+    return out
 
 
 def write_tables(
@@ -429,7 +441,11 @@ def write_run_json(
             "run_now": n_run,
             "failed": summary.n_failed,
         },
-        "mean_seconds_per_unit": _timings(latest),
+        "mean_seconds_per_unit": {
+            backend: {key: value for key, value in t.items() if key.startswith("mean_")}
+            for backend, t in _timings(latest).items()
+        },
+        "seconds_per_unit": _timings(latest),
         "executor": executor or {"name": "local", "workers": 1},
     }
     path.write_text(json.dumps(run, indent=2, default=str) + "\n")

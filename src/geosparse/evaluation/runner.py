@@ -61,6 +61,8 @@ __all__ = [
     "CONFIG_FILE",
 ]
 
+#: Backends the local executor keeps in one process (:attr:`EvaluationJob.single_process`).
+SINGLE_PROCESS_BACKENDS = frozenset({"marigold-dc"})
 RESULTS_FILE = "results.jsonl"
 CONFIG_FILE = "config.json"
 
@@ -422,6 +424,7 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
                     )
                 t_complete = time.perf_counter() - start
                 metrics = measure_unit(frame, drawn, completion, config.exclude_sampled, config.sample_from)
+                t_measure = time.perf_counter() - start - t_complete
             except Exception as exc:
                 yield _failure(unit, exc, "complete")
                 continue
@@ -437,6 +440,7 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
                 "time_normals_s": t_normals,
                 "time_sample_s": t_sample,
                 "time_complete_s": t_complete,
+                "time_measure_s": t_measure,
             }
 
 
@@ -476,6 +480,12 @@ class EvaluationJob:
 
     def check(self) -> None:
         check_specs(self.config)
+
+    @property
+    def single_process(self) -> bool:
+        """Whether the local executor should keep the frames in one process: a backend that
+        holds a model of gigabytes (``marigold-dc``) would be loaded once per worker."""
+        return any(check_backend_spec(spec)[0] in SINGLE_PROCESS_BACKENDS for spec in self.config.backends)
 
     def open(self) -> FrameEvaluator:
         return FrameEvaluator(self.config, open_backends(self.config))
