@@ -7,15 +7,17 @@
 - :mod:`.learned`: ``learned``, the project's own network (:mod:`geosparse.learn`) with the
   model shipped in the package.
 - :mod:`.marigold`: ``marigold-dc``, the paper's model.
+- :mod:`.torch_module`: ``torch-module``, a PyTorch network of one's own
+  (:class:`~.torch_module.TorchModuleBackend`; docs/plugins.md).
 
-``learned`` and ``marigold-dc`` import torch (and diffusers) when their backend is built, so
-importing this package does not load them.
+``learned``, ``marigold-dc`` and ``torch-module`` import torch (and diffusers) when their
+backend is built, so importing this package does not load them.
 
 Importing this package imports the backend modules, which register their backends; a new
 backend module joins the import list below.
 """
 
-from . import colorization, interpolation, learned, marigold  # noqa: F401  (they register their backends)
+from . import colorization, interpolation, learned, marigold, torch_module  # noqa: F401  (they register their backends)
 from .registry import (
     BACKENDS,
     Completion,
@@ -29,9 +31,11 @@ from .registry import (
     get_backend,
     register_backend,
 )
+from .torch_module import TorchModuleBackend
 
 __all__ = [
     "BACKENDS",
+    "TorchModuleBackend",
     "CompletionBackend",
     "Completion",
     "complete_with_uncertainty",
