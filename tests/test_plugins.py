@@ -449,3 +449,90 @@ def test_cli_evaluate_keeps_the_other_units_of_a_run_with_hostile_plugins(tmp_pa
         assert record["error"].startswith(hostile[name]), record["error"]
     new = set(tmp_path.rglob("*")) - before
     assert new and all(p == work / "run" or work / "run" in p.parents for p in new), sorted(new)
+
+
+# ----------------------------------------------------------------------------- geosparse.evaluate
+def test_geosparse_evaluate_returns_the_summary_of_the_cli_run(example_plugin, tmp_path, capsys):
+    import geosparse
+
+    folder = _npz_folder(tmp_path / "frames")
+    backends = ["idw:power=1", f"{IDW},power=1", "nearest"]
+    result = geosparse.evaluate(
+        dataset="npz-folder",
+        dataset_options={"path": str(folder)},
+        samplers=["uniform", "geometry"],
+        backends=backends,
+        k=[10, 20],
+        seeds=[0, 1],
+        out=tmp_path / "py",
+    )
+    args = ["evaluate", "--dataset", NPZ, "--path", str(folder), *EVALUATE]
+    for backend in backends:
+        args += ["--backend", backend]
+    assert main([*args, "--out", str(tmp_path / "cli")]) == 0, capsys.readouterr().err
+    assert len(result) == 3 * 2 * 2 and result.failures == [] and result.out == tmp_path / "py"
+    assert {(r["backend"], r["k"], r["sampler"]) for r in result} == {
+        (b, k, s) for b in backends for k in (10, 20) for s in ("uniform", "geometry")
+    }
+    cli = {
+        (r["frame"], r["k"], r["sampler"], r["seed"], r["backend"]): r["mae"]
+        for r in _records(tmp_path / "cli")
+    }
+    py = {
+        (r["frame"], r["k"], r["sampler"], r["seed"], r["backend"]): r["mae"]
+        for r in _records(tmp_path / "py")
+    }
+    assert py == cli
+    for row in result:
+        maes = [
+            mae
+            for (_, k, s, _, b), mae in py.items()
+            if (b, k, s) == (row["backend"], row["k"], row["sampler"])
+        ]
+        assert row["n_records"] == 4 and row["mean_mae"] == pytest.approx(np.mean(maes), rel=1e-12)
+    frame = result.dataframe
+    pandas = pytest.importorskip("pandas")
+    assert isinstance(frame, pandas.DataFrame) and len(frame) == 12
+    assert frame["mean_mae"].tolist() == [r["mean_mae"] for r in result.rows]
+
+
+def test_geosparse_evaluate_checks_its_settings_before_running(example_plugin, tmp_path):
+    import geosparse
+
+    folder = _npz_folder(tmp_path / "frames")
+    with pytest.raises(ConfigError, match="unknown option scale for dataset 'npz-folder'"):
+        geosparse.evaluate(
+            dataset=f"npz-folder:path={folder},scale=2", backends=["idw"], k=5, seeds=0, out=tmp_path / "r"
+        )
+    with pytest.raises(ConfigError, match="backends must be spec strings"):
+        geosparse.evaluate(dataset="npz-folder", backends=[object()], out=tmp_path / "r")
+    with pytest.raises(ConfigError, match="k must be integers"):
+        geosparse.evaluate(dataset="npz-folder", k=[1.5], out=tmp_path / "r")
+    assert not (tmp_path / "r").exists()
+    one = geosparse.evaluate(
+        dataset=f"{NPZ},max_depth=9",
+        dataset_options={"path": str(folder)},
+        samplers="uniform",
+        backends="idw",
+        k=5,
+        seeds=0,
+        out=tmp_path / "one",
+    )
+    assert [(r["backend"], r["k"], r["sampler"], r["n_records"]) for r in one] == [("idw", 5, "uniform", 2)]
+
+
+def test_metrics_are_public_and_light():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, geosparse\n"
+        "from geosparse.metrics import depth_metrics, coverage\n"
+        "import numpy as np\n"
+        "gt = np.full((4, 4), 2.0, np.float32); pred = gt + 0.5\n"
+        "assert depth_metrics(pred, gt)['mae'] == 0.5 and geosparse.metrics.depth_metrics is depth_metrics\n"
+        "print(sorted(m for m in ('geosparse.evaluation', 'torch', 'ray', 'matplotlib') if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
