@@ -340,9 +340,8 @@ def test_cli_complete_with_the_plugin_by_both_names(example_plugin, tmp_path, ca
     with pytest.raises(SystemExit) as done:
         main(["complete", "--help"])
     assert done.value.code == 0
-    assert "idw, learned, linear, marigold-dc, nearest, or py:module:factory" in " ".join(
-        capsys.readouterr().out.split()
-    )
+    listing = "".join(capsys.readouterr().out.split())  # argparse wraps lines, even inside names
+    assert "(colorization,idw,learned,linear,marigold-dc,nearest,torch-module,orpy:module:factory;" in listing
     for i, spec in enumerate(["idw:power=1", f"{IDW},power=1"]):
         args = ["complete", "--rgb", tmp_path / "rgb.png", "--sparse", tmp_path / "sparse.npy"]
         assert main([*map(str, args), "--backend", spec, "--out", str(tmp_path / f"d{i}.npy")]) == 0
