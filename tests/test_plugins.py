@@ -535,3 +535,77 @@ def test_metrics_are_public_and_light():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_an_unimportable_plugin_stops_a_resumed_run_at_once_and_keeps_its_units(
+    example_plugin, tmp_path, capsys
+):
+    folder = _npz_folder(tmp_path / "frames")
+    args = [
+        "evaluate",
+        "--dataset",
+        "npz-folder",
+        "--path",
+        str(folder),
+        "--k",
+        "10",
+        "--samplers",
+        "uniform",
+    ]
+    args += [
+        "--seeds",
+        "0",
+        "--no-plots",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "run"),
+        "--backend",
+        "idw",
+    ]
+    assert main(args) == 0
+    kept = {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()}
+    for spec, message in (
+        (f"py:{BROKEN}:make", "broken_plugin.py failed: ModuleNotFoundError: No module named"),
+        ("py:geosparse_no_such_pkg.mod:make", "no module named 'geosparse_no_such_pkg' in this Python"),
+    ):
+        assert main([*args, "--backend", spec]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"error: backend '{spec}': ") and message in err[0]
+        assert {p.name: p.read_bytes() for p in (tmp_path / "run").iterdir() if p.is_file()} == kept
+
+
+def test_an_installed_sampler_and_protocol_appear_by_name(tmp_path, monkeypatch):
+    code = (
+        "import dataclasses\nimport numpy as np\n"
+        "def first(request, rng, step: int = 1):\n"
+        "    return np.arange(request.k) * step, None\n"
+        "def halved(frame):\n"
+        "    return dataclasses.replace(frame, gt=frame.gt / 2)\n"
+    )
+    (tmp_path / "geosparse_probe_plugin.py").write_text(code)
+    _dist_info(
+        tmp_path,
+        "geosparse-probe",
+        {
+            "geosparse.samplers": {"first-k": "geosparse_probe_plugin:first"},
+            "geosparse.protocols": {"halved": "geosparse_probe_plugin:halved"},
+        },
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    _refresh()
+    try:
+        assert "first-k" in SAMPLERS.names() and "halved" in PROTOCOLS.names()
+        _, depth = _plane()
+        drawn = sample(depth, 4, sampler="first-k:step=3", seed=0)
+        assert drawn.rows.tolist() == [0, 0, 0, 0] and drawn.cols.tolist() == [0, 3, 6, 9]
+        with pytest.raises(
+            ConfigError, match="^unknown option stride for sampler 'first-k'; options are step$"
+        ):
+            sample(depth, 4, sampler="first-k:stride=3")
+        frame = open_dataset("synthetic", frames=1, width=32, height=24, protocol="gt")[0]
+        from geosparse.datasets.protocols import apply_protocol
+
+        np.testing.assert_array_equal(apply_protocol(frame, "halved").gt, frame.gt / 2)
+    finally:
+        monkeypatch.undo()
+        _refresh()
