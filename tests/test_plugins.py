@@ -138,6 +138,13 @@ def test_lazy_members_import_only_when_used(tmp_path, monkeypatch):
     assert "geosparse_lazy_probe" not in sys.modules
     assert things.build("lazy:n=4") == 8
     assert not things.member("lazy").external
+    # resolved on every use, not kept: a module imported afresh (Ray's absence simulated by the
+    # executor tests) is what the next use sees
+    del sys.modules["geosparse_lazy_probe"]
+    # another size than before, so that no stale bytecode of it can be used
+    (tmp_path / "geosparse_lazy_probe.py").write_text("def make(n: int = 1):\n    return n * 30\n")
+    importlib.invalidate_caches()
+    assert things.build("lazy:n=4") == 120
 
 
 def test_every_kind_is_one_registry_and_ray_is_not_loaded_to_list_executors():

@@ -158,6 +158,8 @@ class Registry:
         """
         if name in self._members:
             return self._members[name]
+        if name in self._lazy:  # resolved on every use: its module's import is cached by Python itself
+            return self._load(name)
         if name not in self._loaded:
             self._loaded[name] = self._load(name)
         return self._loaded[name]

@@ -32,7 +32,14 @@ from typing import Annotated, Literal
 
 import numpy as np
 
-from ..errors import BackendOutputError, CheckpointError, ConfigError, ModelUnavailableError, PluginError
+from ..errors import (
+    BackendOutputError,
+    CheckpointError,
+    ConfigError,
+    GeosparseError,
+    ModelUnavailableError,
+    PluginError,
+)
 from ..options import POSITIVE, Range
 from ..plugins import load_target
 from .registry import register_backend
@@ -117,10 +124,10 @@ class TorchModuleBackend:
             args = [self._tensor(name, rgb, sparse, intrinsics) for name in self.inputs]
             result = self.module(*args)
             depth = self._depth_of(result)
-            if tuple(depth.shape) != (1, 1, *args_size(args)):
+            if tuple(depth.shape) != (1, 1, *_padded_size(args)):
                 raise BackendOutputError(
                     f"backend {self.name!r}: the network returned a tensor of shape {tuple(depth.shape)}; "
-                    f"it must be (B, 1, H, W) = (1, 1, {args_size(args)[0]}, {args_size(args)[1]})"
+                    f"it must be (B, 1, H, W) = (1, 1, {_padded_size(args)[0]}, {_padded_size(args)[1]})"
                 )
             dense = depth[0, 0, :h, :w].float() / self.depth_scale
             return dense.cpu().numpy().astype(np.float32)
@@ -176,7 +183,7 @@ class TorchModuleBackend:
         return result
 
 
-def args_size(args) -> tuple[int, int]:
+def _padded_size(args) -> tuple[int, int]:
     """(H, W) of the padded image inputs among ``args`` (the first 4-d one)."""
     image = next(a for a in args if a.dim() == 4)
     return int(image.shape[2]), int(image.shape[3])
@@ -286,6 +293,8 @@ def _torch_module(
     factory = load_target(model, what)
     try:
         module = factory()
+    except GeosparseError:
+        raise
     except Exception as exc:
         raise PluginError(f"{what}: building the model raised {type(exc).__name__}: {exc}") from None
     return TorchModuleBackend(

@@ -242,6 +242,8 @@ def sample(
         _check_draws(flat, request, member.what)
     rows, cols = np.divmod(flat, request.depth.shape[1])
     values_from = member.meta["values_from"]
+    if values_from not in _VALUE_SOURCES:
+        raise ConfigError(f"{member.what} sets values_from={values_from!r}; it must be 'depth' or 'given'")
     if values_from == "given" and request.given is None:
         raise ConfigError(f"{member.what} takes its values from the frame's own points; pass given=...")
     source = request.given if values_from == "given" else request.depth
