@@ -421,7 +421,10 @@ def test_cli_evaluate_refuses_bad_dataset_options_before_writing(example_plugin,
         assert not (tmp_path / "run").exists()
 
 
-def test_cli_evaluate_keeps_the_other_units_of_a_run_with_hostile_plugins(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("workers", ["1", "2"])  # in this process; in two spawned worker processes
+def test_cli_evaluate_keeps_the_other_units_of_a_run_with_hostile_plugins(
+    tmp_path, monkeypatch, capsys, workers
+):
     work, plugins = tmp_path / "work", tmp_path / "plugins"
     _npz_folder(work / "frames")
     plugins.mkdir()
@@ -439,12 +442,15 @@ def test_cli_evaluate_keeps_the_other_units_of_a_run_with_hostile_plugins(tmp_pa
     }
     args = ["evaluate", "--dataset", NPZ, "--path", "frames", "--k", "10", "--samplers", "uniform"]
     args += ["--seeds", "0", "--no-plots", "--no-progress", "--unit-timeout", "0.5", "--backend", "nearest"]
+    args += ["--workers", workers]
     for name in hostile:
         args += ["--backend", f"py:../plugins/hostile.py:{name}"]
     assert main([*args, "--out", "run"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["error: 8 units failed; see run/summary.md"]
     records = _records(work / "run")
+    executor = json.loads((work / "run" / "run.json").read_text())["executor"]
+    assert executor["workers"] == int(workers) and executor["processes"] == (workers == "2")
     assert len(records) == 2 * 5
     for record in records:
         if record["backend"] == "nearest":
