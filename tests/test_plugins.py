@@ -622,3 +622,21 @@ def test_an_installed_sampler_and_protocol_appear_by_name(tmp_path, monkeypatch)
     finally:
         monkeypatch.undo()
         _refresh()
+
+
+def test_cli_sample_with_a_sampler_of_ones_own(tmp_path, capsys):
+    (tmp_path / "mine.py").write_text(
+        "import numpy as np\n"
+        "def diagonal(request, rng, offset: int = 0):\n"
+        "    h, w = request.depth.shape\n"
+        "    return np.array([(i + offset) * w + i + offset for i in range(request.k)]), None\n"
+    )
+    _, depth = _plane()
+    np.save(tmp_path / "depth.npy", depth)
+    args = ["sample", "--depth", tmp_path / "depth.npy", "--intrinsics", "30,30,16,12", "-k", "5"]
+    args += ["--sampler", f"py:{tmp_path / 'mine.py'}:diagonal,offset=2", "--out", tmp_path / "sparse.npy"]
+    assert main(list(map(str, args))) == 0, capsys.readouterr().err
+    sparse = np.load(tmp_path / "sparse.npy")
+    rows, cols = np.nonzero(sparse)
+    assert rows.tolist() == cols.tolist() == [2, 3, 4, 5, 6]
+    np.testing.assert_array_equal(sparse[rows, cols], depth[rows, cols])

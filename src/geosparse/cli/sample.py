@@ -34,7 +34,7 @@ import argparse
 from ..errors import ConfigError
 from ..io import load_depth, load_labels, save_depth
 from ..options import parse_spec
-from ..samplers import RECOMMENDED_SAMPLER, available_samplers, sample
+from ..samplers import RECOMMENDED_SAMPLER, SAMPLERS, sample
 from .common import (
     DEPTH_SUFFIXES,
     PNG,
@@ -63,7 +63,7 @@ def add_parser(subparsers, summary: str) -> None:
         help=f"sampler name with options (default {RECOMMENDED_SAMPLER}, the best in the sampler "
         "study; 'geometry' is the paper's method), e.g. geometry:beta=4, stratified:weight=geometry, "
         "poisson-disk, mixture:lam=0.5, geometry:curvature=2,distance=kinect,edges=3 "
-        f"(one of {', '.join(available_samplers())}; see the description above)",
+        f"(one of {SAMPLERS.describe()}, docs/plugins.md; see the description above)",
     )
     p.add_argument(
         "--labels",
