@@ -17,7 +17,7 @@ and ``active`` against ``poisson-disk:weight=geometry``; the edge metrics of
 :mod:`geosparse.evaluation.edges`; the sampling time per frame), ``OUT/edges.png`` and
 ``OUT/edges_active.png``.
 
-    python scripts/edge_study.py [--out edge-study] [--quick] [--frames N] [--only NAMES]
+    python scripts/edge_study.py [--out edge-study] [--quick] [--frames N] [--sensor-frames N] [--only NAMES]
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -73,16 +72,22 @@ KS = (100, 200, 300, 500)
 METRICS = ("eps_acc", "eps_comp", "mae_edge_band", "mae_off_band", "mae")
 UNITS = {"eps_acc": "px", "eps_comp": "px", "mae_edge_band": "m", "mae_off_band": "m", "mae": "m"}
 RESAMPLES = 5000
+#: A sampler whose mean change exceeds this (%) is left off a panel of the figure (and named in
+#: its title), so that the differences between the others stay readable.
+OFF_SCALE_PCT = 100.0
 
 
-#: The synthetic dataset holds this many rooms; ``--frames N`` evaluates the first N of them
-#: (the dataset stays the same, so a later run with a larger N resumes and adds rooms).
+#: The synthetic dataset holds this many rooms; ``--frames N`` (``--sensor-frames N``) evaluates
+#: the first N of them under ``gt`` (``sensor``): the dataset stays the same, so a later run with a
+#: larger N resumes and adds rooms.
 ROOMS = 24
 
 
-def studies(quick: bool, frames: int) -> dict[str, EvaluationConfig]:
-    """The evaluations of the study, by name, in the order they run (the bar's first)."""
-    rooms, frames, size = (3, 3, (160, 120)) if quick else (ROOMS, frames, (320, 240))
+def studies(quick: bool, frames: dict[str, int]) -> dict[str, EvaluationConfig]:
+    """The evaluations of the study, by name, in the order they run (the bar's first);
+    ``frames``: protocol → synthetic rooms."""
+    rooms, size = (3, (160, 120)) if quick else (ROOMS, (320, 240))
+    frames = {protocol: 3 for protocol in frames} if quick else frames
     common = dict(
         ks=KS, samplers=SAMPLERS, backends=BACKENDS, figures=0, plots=False, bootstrap_resamples=1000
     )
@@ -90,7 +95,7 @@ def studies(quick: bool, frames: int) -> dict[str, EvaluationConfig]:
     def synthetic(protocol: str) -> EvaluationConfig:
         options = dict(frames=rooms, seed=0, width=size[0], height=size[1], protocol=protocol)
         return EvaluationConfig(
-            dataset="synthetic", dataset_options=options, seeds=(0,), limit=frames, **common
+            dataset="synthetic", dataset_options=options, seeds=(0,), limit=frames[protocol], **common
         )
 
     configs = {"synthetic-gt": synthetic("gt")}
@@ -149,6 +154,14 @@ def mean_time(records, k: int, sampler: str) -> float:
         if r.get("status") == "ok" and r["k"] == k and r["sampler"] == sampler and r["backend"] == BACKENDS[0]
     ]
     return float(np.mean(times)) if times else math.nan
+
+
+def recorded_seconds(records) -> float:
+    """Seconds the records account for: each frame's normals once, each draw's sampling once,
+    every completion (the rest of a run's time is the metrics, the report and loading)."""
+    normals = {r["frame"]: r["time_normals_s"] for r in records}
+    draws = {(r["frame"], r["k"], r["sampler"], r["seed"]): r["time_sample_s"] for r in records}
+    return sum(normals.values()) + sum(draws.values()) + sum(r["time_complete_s"] for r in records)
 
 
 def relative(c: dict) -> tuple[float, float, float]:
@@ -249,7 +262,7 @@ def bar_lines(records: dict) -> list[str]:
     return lines
 
 
-def report(records: dict, configs: dict, wall: dict) -> str:
+def report(records: dict, configs: dict) -> str:
     lines = [
         "# Edge study",
         "",
@@ -257,8 +270,8 @@ def report(records: dict, configs: dict, wall: dict) -> str:
         "per-frame differences (sampler − reference; negative = better for every metric here), mean "
         "over frames, with the 95 % hierarchical bootstrap CI of the paired difference "
         f"({RESAMPLES} resamples); **bold** where the CI excludes 0. Metrics "
-        "(docs/evaluation.md, edge metrics): `eps_acc` / `eps_comp` the iBims-1 depth-boundary "
-        "accuracy / completeness (px, truncated at 10), `mae_edge_band` the MAE within 3 px of the "
+        "([evaluate.md](../evaluate.md#depth-edge-errors)): `eps_acc` / `eps_comp` the iBims-1 "
+        "depth-boundary accuracy / completeness (px, θ = 10 px), `mae_edge_band` the MAE within 3 px of the "
         "truth's discontinuities (|Δz|/z > 0.05), `mae_off_band` the MAE elsewhere, `mae` over all "
         f"evaluated pixels. `active` is `{ACTIVE}`.",
         "",
@@ -273,7 +286,8 @@ def report(records: dict, configs: dict, wall: dict) -> str:
         lines.append(
             f"- `{name}`: dataset `{cfg.dataset}` {options}, {n_frames} frames, seeds {list(cfg.seeds)}, "
             f"exclude_sampled={cfg.exclude_sampled}; {len(records[name])} records; "
-            f"{wall.get(name, math.nan) / 60:.1f} min of wall time in the last run"
+            f"{recorded_seconds(records[name]) / 60:.1f} min of recorded normals, sampling and "
+            "completion time"
         )
     lines += [
         "",
@@ -309,6 +323,7 @@ def plot_edges(records: dict, path: Path) -> None:
     for i, name in enumerate(names):
         for j, backend in enumerate(BACKENDS):
             ax = fig.add_subplot(len(names), len(BACKENDS), i * len(BACKENDS) + j + 1)
+            off_scale = []
             for sampler in SAMPLERS[1:]:
                 rel = np.array(
                     [
@@ -316,6 +331,9 @@ def plot_edges(records: dict, path: Path) -> None:
                         for k in KS
                     ]
                 )
+                if rel[:, 0].mean() > OFF_SCALE_PCT:
+                    off_scale.append(f"{sampler} {rel[:, 0].mean():+.0f}%")
+                    continue
                 style = "-" if sampler in GEOMETRY_AWARE else "--"
                 ax.errorbar(
                     KS,
@@ -327,7 +345,10 @@ def plot_edges(records: dict, path: Path) -> None:
                     label=sampler,
                 )
             ax.axhline(0, color="black", lw=0.8)
-            ax.set_title(f"{name}, {backend}", fontsize=9)
+            title = f"{name}, {backend}"
+            if off_scale:
+                title += "\n(off scale: " + ", ".join(off_scale) + ")"
+            ax.set_title(title, fontsize=9)
             ax.set_xlabel("K")
             ax.set_ylabel("edge-band MAE vs uniform [%]")
     fig.axes[0].legend(fontsize=6, loc="best")
@@ -344,7 +365,9 @@ def plot_active(records: dict, path: Path) -> None:
             ax = fig.add_subplot(len(names), len(BACKENDS), i * len(BACKENDS) + j + 1)
             for sampler in ("uniform", POISSON_GEOMETRY, ACTIVE):
                 means = [paired(records[name], backend, k, sampler, sampler, "mae")["a"] for k in KS]
-                ax.plot(KS, means, marker="o", label=sampler.split(":")[0] if sampler == ACTIVE else sampler)
+                ax.plot(
+                    KS, means, marker="o", label="active (learned, R = 4)" if sampler == ACTIVE else sampler
+                )
             ax.set_title(f"{name}, {backend}", fontsize=9)
             ax.set_xlabel("K")
             ax.set_ylabel("MAE [m]")
@@ -358,28 +381,32 @@ def main() -> None:
     parser.add_argument("--out", default="edge-study")
     parser.add_argument("--quick", action="store_true", help="fewer, smaller frames (a smoke run)")
     parser.add_argument(
-        "--frames", type=int, default=8, help=f"synthetic rooms per protocol, at most {ROOMS} (default 8)"
+        "--frames", type=int, default=12, help=f"synthetic rooms under gt, at most {ROOMS} (default 12)"
+    )
+    parser.add_argument(
+        "--sensor-frames",
+        type=int,
+        default=6,
+        help=f"synthetic rooms under sensor, at most {ROOMS} (default 6: the 2-core machine's 35 minutes)",
     )
     parser.add_argument("--only", help="run only these evaluations (comma separated)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args()
     out = Path(args.out)
-    configs = studies(args.quick, args.frames)
+    configs = studies(args.quick, {"gt": args.frames, "sensor": args.sensor_frames})
     if args.only:
         configs = {k: v for k, v in configs.items() if k in args.only.split(",")}
-    records, wall = {}, {}
+    records = {}
     for name, config in configs.items():
         print(f"== {name}", flush=True)
         config.progress = not args.no_progress
-        start = time.perf_counter()
         run_evaluation(config, out / name)
-        wall[name] = time.perf_counter() - start
         records[name] = [
             r for r in ResultsStore(out / name / RESULTS_FILE).records() if r.get("status") == "ok"
         ]
     plot_edges(records, out / "edges.png")
     plot_active(records, out / "edges_active.png")
-    text = report(records, configs, wall)
+    text = report(records, configs)
     with atomic_write(out / "edges.md") as tmp:
         tmp.write_text(text)
     print(text)
