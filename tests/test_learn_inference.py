@@ -14,7 +14,7 @@ pytest.importorskip("safetensors")
 
 from geosparse.completion import get_backend  # noqa: E402
 from geosparse.datasets import open_dataset  # noqa: E402
-from geosparse.errors import InvalidDepthError  # noqa: E402
+from geosparse.errors import BackendOutputError, InvalidDepthError  # noqa: E402
 from geosparse.learn import (  # noqa: E402
     DepthCompletionNet,
     ModelConfig,
@@ -146,7 +146,7 @@ def test_non_finite_network_output_is_an_error_not_a_result():
     with torch.no_grad():
         model.head.bias.fill_(float("inf"))
     rgb, sparse = frame(4, 48, 64, 30)
-    with pytest.raises(InvalidDepthError, match="non-finite"):
+    with pytest.raises(BackendOutputError, match="non-finite"):
         quiet_predict(model, rgb, sparse)
 
 

@@ -11,12 +11,14 @@ import importlib
 from . import active  # noqa: F401  (registers the active sampler, which uses the backends)
 from .backprojection import backproject
 from .errors import (
+    BackendOutputError,
     CheckpointError,
     ConfigError,
     DepthFileError,
     GeosparseError,
     IntrinsicsError,
     InvalidDepthError,
+    InvalidImageError,
     ModelUnavailableError,
     NotEnoughPixelsError,
     OutputPathError,
@@ -66,4 +68,6 @@ __all__ = [
     "ModelUnavailableError",
     "CheckpointError",
     "OutputPathError",
+    "InvalidImageError",
+    "BackendOutputError",
 ]

@@ -50,6 +50,11 @@ class ShapeMismatchError(GeosparseError, ValueError):
     """Arrays that must share a height and width (RGB, depth, labels, normals) do not."""
 
 
+class InvalidImageError(GeosparseError, ValueError):
+    """An RGB image with values that are not 0..255 (or [0, 1] floats): NaN/inf, negative, beyond
+    255, a bool or masked array."""
+
+
 class IntrinsicsError(GeosparseError, ValueError):
     """Camera intrinsics that are non-finite, non-positive, malformed or unknown."""
 
@@ -108,7 +113,9 @@ class BackendError(GeosparseError, RuntimeError):
 
 class BackendOutputError(BackendError, ValueError):
     """A completion backend returned something other than (H, W) float32 metres of the input's
-    size: another type, shape or dtype, NaN/inf, negative depths, or values in another unit."""
+    size: another type, shape or dtype, NaN/inf, negative depths, values in another unit, or
+    depths far outside what its sparse input allows. The message names the backend: the fault
+    is the model's, not the input's."""
 
 
 class BackendTimeoutError(BackendError, TimeoutError):

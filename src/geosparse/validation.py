@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ConfigError, InvalidDepthError, Remedy, ShapeMismatchError
+from .errors import ConfigError, InvalidDepthError, InvalidImageError, Remedy, ShapeMismatchError
 from .intrinsics import Intrinsics
 
 __all__ = ["as_depth", "valid_mask", "check_same_size", "as_rgb", "check_seed"]
@@ -17,8 +17,12 @@ def as_depth(depth, *, allow_nonfinite: bool = False, name: str = "depth") -> np
     unless ``allow_nonfinite`` is set, in which case they count as missing (they are then
     replaced by 0 in the returned copy, never by a guessed value).
 
+    A NumPy masked array's masked pixels count as missing (0 in the returned copy).
+
     Raises :class:`InvalidDepthError`.
     """
+    if isinstance(depth, np.ma.MaskedArray):
+        depth = np.ma.filled(depth, 0)  # what is masked is not measured
     arr = np.asarray(depth)
     if arr.ndim != 2:
         raise InvalidDepthError(f"{name} must be a 2-D (H, W) array, got shape {arr.shape}")
@@ -67,7 +71,18 @@ def check_same_size(reference: np.ndarray, other: np.ndarray | None, what: str) 
 
 
 def as_rgb(rgb, depth: np.ndarray | None = None) -> np.ndarray:
-    """Return ``rgb`` as a uint8 (H, W, 3) array, checked against the depth's size."""
+    """Return ``rgb`` as a uint8 (H, W, 3) array, checked against the depth's size.
+
+    Accepted: (H, W, 3) or (H, W, 4) (the alpha channel is dropped) or (H, W) grey (repeated
+    into three channels); uint8, another integer type with every value in 0..255, or floats that
+    are either in [0, 1] (scaled by 255) or in [0, 255] with a maximum above 1, then rounded.
+    Anything else (NaN/inf, negative values, integers or floats beyond 255, a bool or masked
+    array) raises :class:`InvalidImageError` rather than being wrapped or clipped.
+    """
+    if isinstance(rgb, np.ma.MaskedArray):
+        raise InvalidImageError(
+            "rgb is a masked array; an image has no missing pixels: pass a plain array (np.ma.getdata)"
+        )
     arr = np.asarray(rgb)
     if arr.ndim == 2:
         arr = np.repeat(arr[..., None], 3, axis=2)
@@ -75,12 +90,36 @@ def as_rgb(rgb, depth: np.ndarray | None = None) -> np.ndarray:
         raise ShapeMismatchError(f"rgb must be (H, W, 3), got shape {arr.shape}")
     arr = arr[..., :3]
     if arr.dtype != np.uint8:
-        if np.issubdtype(arr.dtype, np.floating) and arr.size and np.nanmax(arr) <= 1.0:
-            arr = np.round(np.clip(arr, 0, 1) * 255)
-        arr = arr.astype(np.uint8)
+        arr = _rgb_to_uint8(arr)
     if depth is not None:
         check_same_size(depth, arr, "rgb")
     return arr
+
+
+def _rgb_to_uint8(arr: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 of integer values in 0..255 or floats in [0, 1] or [0, 255]; else refused."""
+    if arr.size == 0:
+        return arr.astype(np.uint8)
+    if np.issubdtype(arr.dtype, np.integer) and not np.issubdtype(arr.dtype, np.bool_):
+        low, high = int(arr.min()), int(arr.max())
+        if low < 0 or high > 255:
+            raise InvalidImageError(
+                f"rgb of dtype {arr.dtype} has values from {low} to {high}; an image must be uint8 "
+                "0..255 (or floats in [0, 1]): rescale it first, e.g. (rgb // 256).astype(np.uint8) "
+                "for 16-bit"
+            )
+        return arr.astype(np.uint8)
+    if not np.issubdtype(arr.dtype, np.floating):
+        raise InvalidImageError(f"rgb must be uint8 0..255 (or floats in [0, 1]), got dtype {arr.dtype}")
+    if not np.isfinite(arr).all():
+        raise InvalidImageError(f"rgb has {int((~np.isfinite(arr)).sum())} NaN/inf values")
+    low, high = float(arr.min()), float(arr.max())
+    if low < 0 or high > 255:
+        raise InvalidImageError(
+            f"rgb has values from {low:.4g} to {high:.4g}; float images must be in [0, 1] or [0, 255]"
+        )
+    scale = 255.0 if high <= 1.0 else 1.0
+    return np.round(arr.astype(np.float64) * scale).astype(np.uint8)
 
 
 def check_intrinsics(intrinsics, depth: np.ndarray) -> Intrinsics:

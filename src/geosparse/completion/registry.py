@@ -30,6 +30,7 @@ __all__ = [
     "Completion",
     "complete_with_uncertainty",
     "check_completion",
+    "PLAUSIBLE_FACTOR",
     "register_backend",
     "get_backend",
     "available_backends",
@@ -72,16 +73,19 @@ class Completion:
         return self.half_width_68 is not None
 
 
-def complete_with_uncertainty(backend: CompletionBackend, rgb, sparse, intrinsics=None) -> Completion:
+def complete_with_uncertainty(
+    backend: CompletionBackend, rgb, sparse, intrinsics=None, *, name: str | None = None
+) -> Completion:
     """``backend``'s :class:`Completion` of one frame: its own ``complete_with_uncertainty``
     where it has one, otherwise its ``complete`` with no uncertainty; checked by
     :func:`check_completion` (every backend's output, built-in or not, goes through it).
+    Messages name the backend by ``name`` (an evaluation's spec), default its own ``name``.
 
     Raises :class:`~geosparse.errors.BackendOutputError` for output that breaks the contract
     and :class:`~geosparse.errors.BackendError` (the backend's own error as its cause) for a
     backend that raised anything but a :class:`~geosparse.errors.GeosparseError`.
     """
-    name = getattr(backend, "name", type(backend).__name__)
+    name = name or str(getattr(backend, "name", type(backend).__name__))
     try:
         if hasattr(backend, "complete_with_uncertainty"):
             result = backend.complete_with_uncertainty(rgb, sparse, intrinsics)
@@ -101,6 +105,10 @@ def complete_with_uncertainty(backend: CompletionBackend, rgb, sparse, intrinsic
 #: The dense depth at the sparse points, over the sparse depth there (median), outside which a
 #: backend is taken to answer in another unit than metres (millimetres: 1000, centimetres: 100).
 UNIT_RATIO_BOUNDS = (0.2, 5.0)
+#: How far (as a factor) a completed depth may lie beyond the nearest and the farthest sparse
+#: value: interpolating backends stay inside the sparse range, ``learned`` within 1.5x of it;
+#: ten times the farthest point is no scene's depth but a broken model's.
+PLAUSIBLE_FACTOR = 10.0
 
 
 def check_completion(completion: Completion, sparse: np.ndarray, backend: str) -> Completion:
@@ -109,8 +117,9 @@ def check_completion(completion: Completion, sparse: np.ndarray, backend: str) -
 
     The contract: ``depth`` a NumPy (H, W) float32 array of finite metres >= 0 (0 = left
     missing) whose median ratio to the sparse depth at the sparse points lies within
-    :data:`UNIT_RATIO_BOUNDS` (so millimetres or centimetres are caught); the half-widths,
-    when given, arrays of the same shape, float32, finite and >= 0.
+    :data:`UNIT_RATIO_BOUNDS` (so millimetres or centimetres are caught), every positive depth
+    within :data:`PLAUSIBLE_FACTOR` of the sparse values' range, and not every pixel left
+    missing; the half-widths, when given, arrays of the same shape, float32, finite and >= 0.
     """
     shape = sparse.shape
     _check_map(completion.depth, shape, backend, "dense depth")
@@ -126,7 +135,32 @@ def check_completion(completion: Completion, sparse: np.ndarray, backend: str) -
                 f"backend {backend!r} returned depth {ratio:.3g} times the sparse depth at the sparse "
                 "points (median); it must return metres, as it is given (millimetres would be 1000 times)"
             )
+    _check_plausible(completion.depth, sparse, backend)
     return completion
+
+
+def _check_plausible(depth: np.ndarray, sparse: np.ndarray, backend: str) -> None:
+    """Refuse a completion that fills nothing, or places depth far beyond its sparse values."""
+    values = sparse[sparse > 0]
+    filled = depth > 0
+    if values.size == 0:
+        return
+    if not filled.any():
+        raise BackendOutputError(
+            f"backend {backend!r} returned no depth at all (every pixel 0 = missing) from "
+            f"{values.size} sparse points; its output is unusable"
+        )
+    low, high = float(values.min()) / PLAUSIBLE_FACTOR, float(values.max()) * PLAUSIBLE_FACTOR
+    outside = filled & ((depth < low) | (depth > high))
+    if outside.any():
+        shown = depth[filled]
+        raise BackendOutputError(
+            f"backend {backend!r} returned depth from {float(shown.min()):.4g} to "
+            f"{float(shown.max()):.4g} m, "
+            f"{int(outside.sum())} pixels outside [{low:.4g}, {high:.4g}] m ({PLAUSIBLE_FACTOR:g}x beyond "
+            f"its sparse values of {float(values.min()):.4g} to {float(values.max()):.4g} m); its output "
+            "is unusable (a broken model or checkpoint?)"
+        )
 
 
 def _check_map(values, shape: tuple, backend: str, what: str) -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..completion import get_backend
+from ..completion import complete_with_uncertainty, get_backend
 from ..options import parse_spec
 from ..reliability import angle_score
 from ..viz import new_figure, save_figure, show_depth, show_error, show_reliability, show_samples
@@ -84,7 +84,9 @@ def qualitative_panel(frame, k: int, samplers, backend_spec: str, seed: int, con
     show_depth(fig.add_subplot(grid[0, 2]), np.where(valid, frame.gt, 0), "GT depth [m]", vmin, vmax)
     errors = []
     for sampler, drawn in zip(samplers, draws, strict=True):
-        prediction = backend.complete(frame.rgb, drawn.depth, frame.intrinsics)
+        prediction = complete_with_uncertainty(
+            backend, frame.rgb, drawn.depth, frame.intrinsics, name=backend_spec
+        ).depth  # checked, like the records' completions
         error = np.where(valid, np.abs(prediction - frame.gt), np.nan)
         errors.append((sampler, drawn, prediction, error, depth_metrics(prediction, frame.gt, valid)["rmse"]))
     error_max = (

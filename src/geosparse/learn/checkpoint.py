@@ -78,22 +78,51 @@ class Checkpoint:
 
 def model_metadata(model: DepthCompletionNet) -> dict:
     """The JSON header that describes ``model``'s architecture, inputs and output."""
+    return _declared(model.config)
+
+
+def _declared(config: ModelConfig) -> dict:
+    """The header of a model with ``config``: what this geosparse feeds it and reads from it."""
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "architecture": ARCHITECTURE,
-        "model": model.config.to_dict(),
+        "model": config.to_dict(),
         "inputs": {
-            "channels": list(input_channels(model.config)),
+            "channels": list(input_channels(config)),
             "pyramid": list(PYRAMID_CHANNELS),
             "s": "median of the frame's positive sparse depths (metres)",
             "rgb": f"(value / 255 - {RGB_MEAN}) / {RGB_STD}",
-            "multiple": model.multiple,
+            "multiple": 2 ** len(config.widths),
             "padding": "right and bottom to the multiple; image edge-replicated, sparse empty",
         },
         "output": OUTPUT_FORMULA,
-        **({"uncertainty": UNCERTAINTY_FORMULA} if model.config.uncertainty else {}),
+        **({"uncertainty": UNCERTAINTY_FORMULA} if config.uncertainty else {}),
     }
+
+
+def _check_declared(path: Path, metadata: dict, config: ModelConfig) -> None:
+    """Refuse a header that declares an input or output convention other than the one this
+    geosparse uses (an RGB normalisation, padding multiple or output formula it would not honour)."""
+    expected = _declared(config)
+    inputs = metadata.get("inputs")
+    if not isinstance(inputs, dict):
+        raise CheckpointError(f"checkpoint {path} has no 'inputs' description (a JSON object)")
+    declared = {f"inputs.{k}": v for k, v in inputs.items()}
+    declared.update({k: metadata[k] for k in ("output", "uncertainty") if k in metadata})
+    wanted = {f"inputs.{k}": v for k, v in expected["inputs"].items()}
+    wanted.update({k: expected[k] for k in ("output", "uncertainty") if k in expected})
+    for name, value in declared.items():
+        if name in wanted and value != wanted[name]:
+            raise CheckpointError(
+                f"checkpoint {path} declares {name} = {value!r}, but this geosparse uses "
+                f"{wanted[name]!r}; it was written for another version of the model and cannot be run "
+                "as declared"
+            )
+    if "uncertainty" in declared and not config.uncertainty:
+        raise CheckpointError(
+            f"checkpoint {path} declares an uncertainty output, but its model settings have none"
+        )
 
 
 def save_checkpoint(
@@ -137,6 +166,14 @@ def save_checkpoint(
 def read_checkpoint(path) -> Checkpoint:
     """Read and check a checkpoint file; raises :class:`CheckpointError` on any problem."""
     path = Path(path)
+    if path.is_dir():
+        hint = next(
+            (str(path / n) for n in ("best.safetensors", "last.safetensors") if (path / n).is_file()), None
+        )
+        raise CheckpointError(
+            f"checkpoint {path} is a folder, not a file; give the .safetensors file"
+            + (f", e.g. {hint}" if hint else " written by 'geosparse train' (OUT/best.safetensors)")
+        )
     if not path.is_file():
         raise CheckpointError(
             f"checkpoint {path} does not exist; give the path of a .safetensors file "
@@ -205,6 +242,7 @@ def _parse_metadata(path: Path, header: dict) -> dict:
         raise CheckpointError(
             f"checkpoint {path} expects input channels {channels}, but this geosparse feeds {fed}"
         )
+    _check_declared(path, metadata, config)
     return metadata
 
 

@@ -43,7 +43,7 @@ import torch
 import torch.nn.functional as F
 from scipy import ndimage
 
-from ..errors import InvalidDepthError
+from ..errors import BackendOutputError, InvalidDepthError
 from ..validation import as_depth, as_rgb
 from .inputs import frame_inputs, pad_frame
 from .model import DepthCompletionNet
@@ -253,7 +253,7 @@ def _network(
         depth, log_scale = model.distribution(**inputs)
     depth = depth[0, 0, :height, :width].float().cpu().numpy()
     if not np.isfinite(depth).all() or (depth <= 0).any():
-        raise InvalidDepthError(
+        raise BackendOutputError(
             "the learned model produced non-finite or non-positive depth; its weights are unusable "
             "(retrain it, or use the shipped model)"
         )
