@@ -172,7 +172,7 @@ def test_the_default_spreads_large_runs_over_the_cpus_and_keeps_small_ones_here(
 
 
 def test_local_workers_must_be_positive():
-    with pytest.raises(ConfigError, match="workers must be a positive integer"):
+    with pytest.raises(ConfigError, match="workers must be an integer from 1 to 4096"):
         LocalExecutor(workers=0)
 
 

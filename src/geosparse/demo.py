@@ -27,6 +27,7 @@ from pathlib import Path
 from .datasets.synthetic_rooms import PROTOCOLS, SyntheticDataset
 from .errors import ConfigError
 from .evaluation import EvaluationConfig, run_evaluation
+from .limits import check_count, check_seed_value
 from .outputs import OutputSet
 from .scenes.figures import save_scene_png
 
@@ -79,8 +80,9 @@ class DemoConfig:
             raise ConfigError(
                 f"demo protocols must be among {', '.join(PROTOCOLS)}, got {list(self.protocols)}"
             )
-        if self.figures < 0:
-            raise ConfigError(f"figures must be >= 0, got {self.figures}")
+        self.figures = check_count(self.figures, "figures", low=0)
+        self.frames = check_count(self.frames, "frames")
+        self.seed = check_seed_value(self.seed)
         SyntheticDataset(**self.dataset_options(self.protocols[0]))  # its checks, before any work
 
     def dataset_options(self, protocol: str) -> dict:

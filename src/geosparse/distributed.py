@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import platform
 import socket
@@ -36,6 +37,7 @@ from typing import Any
 
 from .errors import ConfigError, ExecutorError, GeosparseError
 from .executors import FrameJob, FrameTask
+from .limits import MAX_PROCESSES, check_count
 
 try:
     import ray
@@ -124,14 +126,17 @@ class RayExecutor:
     name = "ray"
 
     def __post_init__(self) -> None:
-        if self.workers is not None and (isinstance(self.workers, bool) or int(self.workers) < 1):
-            raise ConfigError(f"workers must be a positive integer, got {self.workers!r}")
-        if not self.gpus_per_worker >= 0:
-            raise ConfigError(f"gpus per worker must be zero or more, got {self.gpus_per_worker}")
-        if not self.cpus_per_worker > 0:
-            raise ConfigError(f"cpus per worker must be positive, got {self.cpus_per_worker}")
-        if int(self.max_retries) < 0:
-            raise ConfigError(f"max_retries must be zero or more, got {self.max_retries}")
+        if self.workers is not None:
+            self.workers = check_count(self.workers, "workers", 1, MAX_PROCESSES)
+        if not (math.isfinite(self.gpus_per_worker) and self.gpus_per_worker >= 0):
+            raise ConfigError(f"gpus per worker must be a finite number >= 0, got {self.gpus_per_worker}")
+        if not (math.isfinite(self.cpus_per_worker) and self.cpus_per_worker > 0):
+            raise ConfigError(f"cpus per worker must be a finite number > 0, got {self.cpus_per_worker}")
+        self.max_retries = check_count(self.max_retries, "max_retries", 0, MAX_PROCESSES)
+        if not (math.isfinite(self.start_timeout_s) and self.start_timeout_s > 0):
+            raise ConfigError(
+                f"start_timeout_s must be a finite number of seconds > 0, got {self.start_timeout_s}"
+            )
 
     @contextlib.contextmanager
     def start(self, job: FrameJob) -> Iterator[RaySession]:

@@ -35,7 +35,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
-from .errors import ConfigError
+from .limits import MAX_PROCESSES, check_count
 from .registry import Registry
 
 __all__ = [
@@ -148,9 +148,9 @@ class LocalExecutor:
     name = "local"
 
     def __init__(self, workers: int | None = None, threads_per_worker: int = 1):
-        for label, value in (("workers", workers), ("threads_per_worker", threads_per_worker)):
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-                raise ConfigError(f"{label} must be a positive integer, got {value!r}")
+        if workers is not None:
+            workers = check_count(workers, "workers", 1, MAX_PROCESSES)
+        threads_per_worker = check_count(threads_per_worker, "threads_per_worker", 1, MAX_PROCESSES)
         self.workers, self.threads_per_worker = workers, threads_per_worker
 
     @contextlib.contextmanager

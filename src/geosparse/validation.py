@@ -6,6 +6,7 @@ import numpy as np
 
 from .errors import ConfigError, InvalidDepthError, InvalidImageError, Remedy, ShapeMismatchError
 from .intrinsics import Intrinsics
+from .limits import MAX_SEED
 
 __all__ = ["as_depth", "valid_mask", "check_same_size", "as_rgb", "check_seed"]
 
@@ -131,13 +132,15 @@ def check_intrinsics(intrinsics, depth: np.ndarray) -> Intrinsics:
 
 def check_seed(seed):
     """``seed`` unchanged if NumPy can seed a generator with it and it is not negative: None,
-    an integer ≥ 0, a sequence of them, or a :class:`numpy.random.SeedSequence`; else
+    an integer from 0 to :data:`~geosparse.limits.MAX_SEED`, a sequence of them, or a
+    :class:`numpy.random.SeedSequence`; else
     :class:`ConfigError` (a negative seed is refused rather than mapped to another number)."""
     if seed is None or isinstance(seed, np.random.SeedSequence):
         return seed
     values = seed if isinstance(seed, (list, tuple)) else [seed]
     if not values or any(
-        isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0 for v in values
+        isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not 0 <= v <= MAX_SEED
+        for v in values
     ):
-        raise ConfigError(f"seed must be a non-negative integer (or none), got {seed!r}")
+        raise ConfigError(f"seed must be an integer from 0 to {MAX_SEED} (or none), got {seed!r}")
     return seed

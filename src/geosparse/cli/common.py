@@ -9,6 +9,7 @@ import numpy as np
 from ..errors import ConfigError, InvalidDepthError
 from ..intrinsics import Intrinsics
 from ..io import DEPTH_RANGES, PNG_DEFAULT_SCALE, depth_range, load_depth, load_rgb, takes_scale
+from ..limits import MAX_COUNT, MAX_SEED, check_count, check_minutes, check_seed_value
 from ..normals import DEFAULT_NORMALS
 from ..outputs import OutputSet
 from ..reliability import DEFAULT_BETA
@@ -25,6 +26,10 @@ __all__ = [
     "plausible_range",
     "normal_options",
     "seed",
+    "count",
+    "counts",
+    "seeds",
+    "minutes",
     "frame_size",
     "command_outputs",
     "DEPTH_SUFFIXES",
@@ -186,14 +191,57 @@ def load_frame(args: argparse.Namespace, other_depths=()):
 
 
 def seed(text: str) -> int:
-    """argparse type of a seed: a non-negative integer (NumPy takes no negative seeds)."""
+    """argparse type of a seed: an integer from 0 to MAX_SEED (NumPy takes no negative seeds)."""
+    return _checked(text, lambda v: check_seed_value(v, "value"), int)
+
+
+def count(low: int = 1, high: int = MAX_COUNT):
+    """argparse type of a count: an integer from ``low`` to ``high`` (:mod:`geosparse.limits`)."""
+
+    def parse(text: str) -> int:
+        return _checked(text, lambda v: check_count(v, "value", low, high), int)
+
+    parse.__name__ = "count"  # argparse names the type in its message
+    return parse
+
+
+def minutes(text: str) -> float:
+    """argparse type of a training time: finite minutes in (0, MAX_MINUTES]."""
+    return _checked(text, lambda v: check_minutes(v, "value"), float)
+
+
+def counts(text: str, what: str, low: int = 1, high: int = MAX_COUNT) -> list[int]:
+    """Comma-separated counts (``--k 100,200``), each an integer from ``low`` to ``high``."""
     try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
+        values = [int(v) for v in text.split(",") if v.strip()]
+        return [check_count(v, what, low, high) for v in values]
+    except (ValueError, ConfigError):
+        raise ConfigError(
+            f"{what} must be comma-separated integers from {low} to {high}, got {_short(text)}"
+        ) from None
+
+
+def seeds(text: str, what: str = "--seeds") -> list[int]:
+    """Comma-separated seeds, each an integer from 0 to MAX_SEED."""
+    return counts(text, what, 0, MAX_SEED)
+
+
+def _checked(text: str, check, cast):
+    try:
+        return check(cast(text.strip()))
+    except (ValueError, OverflowError):  # int('1e3'), float('x'): not a number of that kind
+        pass
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("value must be", "must be", 1)) from None
+    try:
+        check(text)  # the check's own wording of what is wanted
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("value must be", "must be", 1)) from None
+    raise argparse.ArgumentTypeError(f"cannot read {text!r}")  # pragma: no cover
+
+
+def _short(text: str) -> str:
+    return repr(text) if len(text) <= 40 else repr(text[:20] + "..." + text[-8:])
 
 
 def frame_size(text: str) -> tuple[int, int]:

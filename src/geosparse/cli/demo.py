@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import sys
 
-from .common import command_outputs, frame_size, seed
-from .evaluate import _numbers, split_specs
+from ..limits import MAX_COUNT
+from .common import command_outputs, count, counts, frame_size, seed, seeds
+from .evaluate import split_specs
 
 EXIT_UNITS_FAILED = 1
 
@@ -21,7 +22,12 @@ EXIT_UNITS_FAILED = 1
 def add_parser(subparsers, summary: str) -> None:
     p = subparsers.add_parser("demo", help=summary, description=__doc__)
     p.add_argument("--out", default="demo-output", help="output folder (default demo-output; resumed)")
-    p.add_argument("--frames", type=int, default=24, help="number of synthetic scenes (default 24)")
+    p.add_argument(
+        "--frames",
+        type=count(),
+        default=24,
+        help=f"number of synthetic scenes, 1 to {MAX_COUNT} (default 24)",
+    )
     p.add_argument("--seed", type=seed, default=0, help="scene seed, >= 0: which rooms (default 0)")
     p.add_argument("--k", default="100,200,300,500", help="comma-separated numbers of sparse points")
     p.add_argument("--samplers", default="uniform,geometry", help="sampler specs (default uniform,geometry)")
@@ -35,7 +41,12 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument("--seeds", default="0", help="comma-separated sampling seeds per frame (default 0)")
     p.add_argument("--size", default="160x120", help="frame size WxH (default 160x120; larger is slower)")
     p.add_argument("--protocols", default="gt,sensor", help="gt, sensor or both (default gt,sensor)")
-    p.add_argument("--figures", type=int, default=3, help="scenes with qualitative panels (default 3)")
+    p.add_argument(
+        "--figures",
+        type=count(0),
+        default=3,
+        help=f"scenes with qualitative panels, 0 to {MAX_COUNT} (default 3)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -48,10 +59,10 @@ def build_config(args):
     return DemoConfig(
         frames=args.frames,
         seed=args.seed,
-        ks=_numbers(args.k, "--k"),
+        ks=counts(args.k, "--k"),
         samplers=split_specs([args.samplers]),
         backends=backends,
-        seeds=_numbers(args.seeds, "--seeds"),
+        seeds=seeds(args.seeds),
         width=width,
         height=height,
         protocols=[p.strip() for p in args.protocols.split(",") if p.strip()],

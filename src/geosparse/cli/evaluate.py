@@ -13,8 +13,9 @@ import inspect
 import sys
 
 from ..errors import ConfigError
+from ..limits import MAX_COUNT, MAX_SEED, check_count
 from ..options import parse_value
-from .common import command_outputs, seed
+from .common import command_outputs, count, counts, seed, seeds
 from .executor_options import add_executor_arguments, build_executor
 
 EXIT_UNITS_FAILED = 1
@@ -26,7 +27,11 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument(
         "--exclude-sampled", action="store_true", help="leave the sampled pixels out of the metrics"
     )
-    p.add_argument("--k", default="100,200,300,500", help="comma-separated numbers of sparse points")
+    p.add_argument(
+        "--k",
+        default="100,200,300,500",
+        help=f"comma-separated numbers of sparse points, each 1 to {MAX_COUNT} (default 100,200,300,500)",
+    )
     p.add_argument(
         "--samplers",
         action="append",
@@ -45,8 +50,15 @@ def add_parser(subparsers, summary: str) -> None:
         "plugin's name, or py:package.module:factory[,key=value]; repeat the flag (or separate "
         "with ';') for several (default colorization)",
     )
-    p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
-    p.add_argument("--figures", type=int, default=0, help="frames with qualitative panels (default 0)")
+    p.add_argument(
+        "--seeds", default="0,1,2", help=f"comma-separated seeds, each 0 to {MAX_SEED} (default 0,1,2)"
+    )
+    p.add_argument(
+        "--figures",
+        type=count(0),
+        default=0,
+        help=f"frames with qualitative panels, 0 to {MAX_COUNT} (default 0)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the error-against-K figures")
     p.add_argument(
         "--unit-timeout",
@@ -82,7 +94,7 @@ def add_dataset_arguments(p) -> None:
         "intrinsics=tum, depth=rawDepths",
     )
     frames = p.add_mutually_exclusive_group()
-    frames.add_argument("--limit", type=int, help="use only the first N frames")
+    frames.add_argument("--limit", type=count(), help=f"use only the first N frames, 1 to {MAX_COUNT}")
     frames.add_argument(
         "--frames",
         help="comma-separated frame ids to use; for a generated dataset (synthetic) the number of scenes",
@@ -123,13 +135,6 @@ def split_specs(texts) -> list[str]:
     return specs
 
 
-def _numbers(text: str, what: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise ConfigError(f"{what} must be comma-separated integers, got {text!r}") from None
-
-
 def dataset_options(args) -> dict:
     """The reader options: --path/--split/--protocol/--eigen-crop when given, then --dataset-option."""
     options = {name: getattr(args, name) for name in ("path", "split", "protocol") if getattr(args, name)}
@@ -143,7 +148,7 @@ def dataset_options(args) -> dict:
     if args.seed is not None:
         options["seed"] = args.seed
     if _frames_is_count(args):
-        options["frames"] = int(args.frames)
+        options["frames"] = check_count(int(args.frames), "--frames")
     return options
 
 
@@ -169,10 +174,10 @@ def build_config(args):
     return EvaluationConfig(
         dataset=args.dataset,
         dataset_options=dataset_options(args),
-        ks=_numbers(args.k, "--k"),
+        ks=counts(args.k, "--k"),
         samplers=split_specs(args.samplers or ["uniform,geometry"]),
         backends=split_specs(args.backend or ["colorization"]),
-        seeds=_numbers(args.seeds, "--seeds"),
+        seeds=seeds(args.seeds),
         frames=frame_ids(args),
         limit=args.limit,
         sample_from=args.sample_from,

@@ -6,6 +6,8 @@ import argparse
 
 from ..errors import ConfigError
 from ..executors import EXECUTORS
+from ..limits import MAX_PROCESSES
+from .common import count
 
 __all__ = ["add_executor_arguments", "build_executor"]
 
@@ -29,10 +31,10 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--workers",
-        type=int,
-        help="worker processes (local; 1 = this process; default: one per CPU for runs of 64 units "
-        "or more on 2 frames or more, each with one thread) or Ray workers (default: as many as "
-        "the cluster's CPUs and GPUs hold)",
+        type=count(1, MAX_PROCESSES),
+        help=f"worker processes, 1 to {MAX_PROCESSES} (local; 1 = this process; default: one per CPU "
+        "for runs of 64 units or more on 2 frames or more, each with one thread) or Ray workers "
+        "(default: as many as the cluster's CPUs and GPUs hold)",
     )
     group.add_argument("--gpus-per-worker", type=float, help="GPUs each Ray worker reserves (default 0)")
     group.add_argument("--cpus-per-worker", type=float, help="CPUs each Ray worker reserves (default 1)")

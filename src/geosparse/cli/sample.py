@@ -33,6 +33,7 @@ import argparse
 
 from ..errors import ConfigError
 from ..io import load_depth, load_labels, save_depth
+from ..limits import MAX_COUNT
 from ..options import parse_spec
 from ..samplers import RECOMMENDED_SAMPLER, SAMPLERS, sample
 from .common import (
@@ -42,6 +43,7 @@ from .common import (
     add_normal_arguments,
     as_background,
     command_outputs,
+    count,
     depth_scale_for,
     load_frame,
     normal_options,
@@ -56,7 +58,9 @@ def add_parser(subparsers, summary: str) -> None:
         "sample", help=summary, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     add_depth_arguments(p)
-    p.add_argument("-k", "--k", type=int, required=True, help="number of pixels to draw")
+    p.add_argument(
+        "-k", "--k", type=count(), required=True, help=f"number of pixels to draw, 1 to {MAX_COUNT}"
+    )
     p.add_argument(
         "--sampler",
         default=RECOMMENDED_SAMPLER,

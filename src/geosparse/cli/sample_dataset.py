@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import sys
 
-from .common import command_outputs
-from .evaluate import EXIT_UNITS_FAILED, _numbers, add_dataset_arguments, dataset_options, frame_ids
+from ..limits import MAX_COUNT, MAX_SEED
+from .common import command_outputs, counts, seeds
+from .evaluate import EXIT_UNITS_FAILED, add_dataset_arguments, dataset_options, frame_ids
 from .executor_options import add_executor_arguments, build_executor
 
 
@@ -34,9 +35,9 @@ def add_parser(subparsers, summary: str) -> None:
         action="append",
         required=True,
         metavar="K",
-        help="number of sparse points; repeat the flag or separate with commas",
+        help=f"number of sparse points, 1 to {MAX_COUNT}; repeat the flag or separate with commas",
     )
-    p.add_argument("--seeds", default="0", help="comma-separated seeds (default 0)")
+    p.add_argument("--seeds", default="0", help=f"comma-separated seeds, each 0 to {MAX_SEED} (default 0)")
     p.add_argument("--out", required=True, help="output folder (completed when it holds samples)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_executor_arguments(p)
@@ -50,8 +51,8 @@ def build_config(args):
         dataset=args.dataset,
         dataset_options=dataset_options(args),
         sampler=args.sampler,
-        ks=[k for text in args.k for k in _numbers(text, "--k")],
-        seeds=_numbers(args.seeds, "--seeds"),
+        ks=[k for text in args.k for k in counts(text, "--k")],
+        seeds=seeds(args.seeds),
         frames=frame_ids(args),
         limit=args.limit,
         sample_from=args.sample_from,

@@ -12,8 +12,9 @@ from __future__ import annotations
 import sys
 
 from ..errors import ConfigError, ModelUnavailableError
+from ..limits import MAX_COUNT, MAX_MINUTES, MAX_PROCESSES, check_count
 from ..options import parse_value
-from .common import command_outputs, frame_size, seed
+from .common import command_outputs, count, frame_size, minutes, seed
 
 
 def add_parser(subparsers, summary: str) -> None:
@@ -40,7 +41,11 @@ def add_parser(subparsers, summary: str) -> None:
         help="sampler spec of the sparse inputs, e.g. uniform or poisson-disk:weight=geometry; "
         "repeat it for a mixture (each sample draws one; default uniform)",
     )
-    p.add_argument("--k", default="100-500", help="sparse points per sample: N or LOW-HIGH (default 100-500)")
+    p.add_argument(
+        "--k",
+        default="100-500",
+        help="sparse points per sample: N or LOW-HIGH, at most the pixels of a --size crop (default 100-500)",
+    )
     p.add_argument(
         "--protocol",
         action="append",
@@ -50,13 +55,14 @@ def add_parser(subparsers, summary: str) -> None:
         "dataset's raw) depth; repeat for a mixture (default gt)",
     )
     length = p.add_mutually_exclusive_group(required=True)
-    length.add_argument("--steps", type=int, help="optimizer steps (deterministic)")
+    length.add_argument("--steps", type=count(), help=f"optimizer steps, 1 to {MAX_COUNT} (deterministic)")
     length.add_argument(
         "--minutes",
-        type=float,
-        help="train for this many minutes (the step count then depends on the machine)",
+        type=minutes,
+        help=f"train for this many minutes, above 0 and at most {MAX_MINUTES} (a year; the step count "
+        "then depends on the machine)",
     )
-    p.add_argument("--batch", type=int, default=8, help="samples per step (default 8)")
+    p.add_argument("--batch", type=count(), default=8, help=f"samples per step, 1 to {MAX_COUNT} (default 8)")
     p.add_argument("--size", default="160x120", help="training frame size WxH (default 160x120)")
     p.add_argument(
         "--scales",
@@ -72,19 +78,29 @@ def add_parser(subparsers, summary: str) -> None:
     )
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--out", required=True, help="output folder (resumed when it holds last.safetensors)")
-    p.add_argument("--scenes", type=int, default=1000, help="synthetic training scenes (default 1000)")
+    p.add_argument(
+        "--scenes",
+        type=count(),
+        default=1000,
+        help=f"synthetic training scenes, 1 to {MAX_COUNT} (default 1000)",
+    )
     p.add_argument(
         "--validation-scenes",
-        type=int,
+        type=count(),
         default=32,
-        help="synthetic validation scenes, or last frames of another dataset (default 32)",
+        help=f"synthetic validation scenes, or last frames of another dataset, 1 to {MAX_COUNT} (default 32)",
     )
-    p.add_argument("--validate-every", type=int, default=250, help="steps between validations (default 250)")
+    p.add_argument(
+        "--validate-every",
+        type=count(),
+        default=250,
+        help=f"steps between validations, 1 to {MAX_COUNT} (default 250)",
+    )
     p.add_argument(
         "--checkpoint-every",
-        type=int,
+        type=count(),
         default=250,
-        help="steps between saves of last.safetensors (default 250)",
+        help=f"steps between saves of last.safetensors, 1 to {MAX_COUNT} (default 250)",
     )
     p.add_argument("--lr", type=float, default=2e-3, help="peak learning rate of AdamW (default 2e-3)")
     p.add_argument(
@@ -112,8 +128,17 @@ def add_parser(subparsers, summary: str) -> None:
         help="fp32 (default) or bf16 autocast of the forward pass (about 2x faster on CPUs "
         "with AVX512-BF16/AMX and on GPUs)",
     )
-    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
-    p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    p.add_argument(
+        "--workers",
+        type=count(0, MAX_PROCESSES),
+        default=0,
+        help=f"DataLoader worker processes, 0 to {MAX_PROCESSES} (default 0)",
+    )
+    p.add_argument(
+        "--threads",
+        type=count(1, MAX_PROCESSES),
+        help=f"torch CPU threads, 1 to {MAX_PROCESSES} (default: torch's choice)",
+    )
     p.add_argument("--cache", help="folder of the rendered synthetic scenes (default OUT/cache)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -122,9 +147,11 @@ def add_parser(subparsers, summary: str) -> None:
 def _k_range(text: str) -> tuple[int, int]:
     low, _, high = text.partition("-")
     try:
-        return int(low), int(high or low)
-    except ValueError:
-        raise ConfigError(f"--k must be N or LOW-HIGH, e.g. 100-500, got {text!r}") from None
+        return check_count(int(low), "--k"), check_count(int(high or low), "--k")
+    except (ValueError, ConfigError):
+        raise ConfigError(
+            f"--k must be N or LOW-HIGH with integers from 1 to {MAX_COUNT}, e.g. 100-500, got {text[:40]!r}"
+        ) from None
 
 
 def _integers(text: str, what: str) -> tuple[int, ...]:

@@ -26,6 +26,7 @@ from typing import Unpack
 import numpy as np
 
 from ..errors import ConfigError
+from ..limits import MAX_GENERATED_FRAMES, MAX_RENDER_SIDE, check_count
 from ..scenes.room import generate_scene
 from ..scenes.sensor import StructuredLightSensor
 from ..validation import check_seed
@@ -52,10 +53,13 @@ class SyntheticDataset(Sequence):
             raise ConfigError(
                 f"synthetic protocol must be one of {', '.join(PROTOCOLS)}, got {self.protocol!r}"
             )
-        for name in ("frames", "width", "height"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ConfigError(f"synthetic {name} must be a positive integer, got {value!r}")
+        object.__setattr__(
+            self, "frames", check_count(self.frames, "synthetic frames", 1, MAX_GENERATED_FRAMES)
+        )
+        for name in ("width", "height"):  # frozen: the checked Python ints replace what was given
+            object.__setattr__(
+                self, name, check_count(getattr(self, name), f"synthetic {name}", 1, MAX_RENDER_SIDE)
+            )
         check_seed(self.seed)
         if self.width < 16 or self.height < 16:
             raise ConfigError(

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 from ..errors import ConfigError
+from ..limits import check_count, check_counts, check_seed_value
 from ..options import POSITIVE, check_number, format_spec, parse_spec
 
 __all__ = [
@@ -27,22 +28,22 @@ def check_grid(lists: dict[str, tuple], sample_from: str, limit: int | None) -> 
     """Check the settings that a run over a dataset shares (evaluation, sample-dataset).
 
     ``lists`` maps a setting's name to its values (``ks`` and ``seeds`` among them): each must
-    be non-empty and without repeats; K > 0, seeds ≥ 0, ``sample_from`` one of
-    :data:`SAMPLE_SOURCES`, ``limit`` None or > 0. Raises :class:`ConfigError`.
+    be non-empty and without repeats; every K a count and every seed a seed
+    (:mod:`geosparse.limits`), ``sample_from`` one of :data:`SAMPLE_SOURCES`, ``limit`` None or
+    a count. Raises :class:`ConfigError`.
     """
+    check_counts(lists["ks"], "every K")
+    for seed in lists["seeds"]:
+        check_seed_value(seed, "every seed")
     for what, values in lists.items():
         if not values:
             raise ConfigError(f"{what} is empty; give at least one")
         if len(set(values)) != len(values):
             raise ConfigError(f"{what} lists a value twice: {list(values)}")
-    if any(k <= 0 for k in lists["ks"]):
-        raise ConfigError(f"every K must be a positive integer, got {list(lists['ks'])}")
-    if any(s < 0 for s in lists["seeds"]):
-        raise ConfigError(f"seeds must be non-negative integers, got {list(lists['seeds'])}")
     if sample_from not in SAMPLE_SOURCES:
         raise ConfigError(f"sample_from must be one of {SAMPLE_SOURCES}, got {sample_from!r}")
-    if limit is not None and limit <= 0:
-        raise ConfigError(f"limit must be a positive number of frames, got {limit}")
+    if limit is not None:
+        check_count(limit, "limit (frames)")
 
 
 @dataclass
@@ -87,8 +88,10 @@ class EvaluationConfig:
     unit_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
-        self.ks = tuple(int(k) for k in self.ks)
-        self.seeds = tuple(int(s) for s in self.seeds)
+        self.ks = check_counts(self.ks, "every K")  # before any int(): 2.5 is no K, 1e30 too many
+        self.seeds = tuple(check_seed_value(s, "every seed") for s in self.seeds)
+        self.figures = check_count(self.figures, "figures", low=0)
+        self.bootstrap_resamples = check_count(self.bootstrap_resamples, "bootstrap_resamples")
         self.samplers = tuple(canonical_spec(s) for s in self.samplers)
         self.backends = tuple(canonical_spec(b) for b in self.backends)
         self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)

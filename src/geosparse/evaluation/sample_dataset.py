@@ -47,6 +47,7 @@ from tqdm import tqdm
 from ..errors import ConfigError, WorkerLostError
 from ..executors import FrameTask
 from ..io import atomic_write
+from ..limits import check_counts, check_seed_value
 from ..outputs import OutputSet
 from ..samplers import SparseSample, check_sampler_spec
 from .config import canonical_spec, check_grid
@@ -96,8 +97,8 @@ class SampleDatasetConfig:
 
     def __post_init__(self) -> None:
         self.sampler = canonical_spec(self.sampler)
-        self.ks = tuple(int(k) for k in self.ks)
-        self.seeds = tuple(int(s) for s in self.seeds)
+        self.ks = check_counts(self.ks, "every K")
+        self.seeds = tuple(check_seed_value(s, "every seed") for s in self.seeds)
         self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)
         check_grid({"ks": self.ks, "seeds": self.seeds}, self.sample_from, self.limit)
 

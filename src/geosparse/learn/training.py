@@ -43,6 +43,15 @@ from tqdm import tqdm
 from ..datasets import open_dataset
 from ..errors import ConfigError, ModelUnavailableError
 from ..io import atomic_write
+from ..limits import (
+    MAX_PROCESSES,
+    MAX_RENDER_SIDE,
+    check_count,
+    check_counts,
+    check_minutes,
+    check_seed_value,
+)
+from ..options import POSITIVE, Range, check_number
 from ..outputs import OutputSet, exclusive
 from ..torch import FrameDataset
 from .checkpoint import read_checkpoint, save_checkpoint
@@ -152,33 +161,36 @@ class TrainConfig:
     def __post_init__(self) -> None:
         self.samplers = tuple(str(s) for s in self.samplers)
         self.protocols = tuple(str(p) for p in self.protocols)
-        self.k = tuple(int(v) for v in self.k)
-        self.size = tuple(int(v) for v in self.size)
+        self.k = check_counts(self.k, "k")  # no int() first: 2.5 points or 1e30 are refused, not cut
+        self.size = check_counts(self.size, "size", 16, MAX_RENDER_SIDE)
         self.scales = tuple(self.scales)
-        if (
-            not self.scales
-            or any(not _positive_int(v) for v in self.scales)
-            or len(set(self.scales)) < len(self.scales)
-        ):
+        if not self.scales or len(set(self.scales)) < len(self.scales):
             raise ConfigError(f"scales must be distinct positive integers, got {list(self.scales)}")
+        self.scales = check_counts(self.scales, "every scale", 1, MAX_RENDER_SIDE // max(self.size))
         if self.scales != (1,) and self.dataset != "synthetic":
             raise ConfigError("scales other than 1 apply to the synthetic dataset only")
         if isinstance(self.model, dict):
             self.model = ModelConfig.from_dict(self.model)
         if (self.steps is None) == (self.minutes is None):
             raise ConfigError("give exactly one of steps and minutes (the training length)")
-        if self.steps is not None and not _positive_int(self.steps):
-            raise ConfigError(f"steps must be a positive integer, got {self.steps!r}")
-        if self.minutes is not None and not (isinstance(self.minutes, (int, float)) and self.minutes > 0):
-            raise ConfigError(f"minutes must be a positive number, got {self.minutes!r}")
+        if self.steps is not None:
+            self.steps = check_count(self.steps, "steps")
+        if self.minutes is not None:
+            self.minutes = check_minutes(self.minutes)
         if not self.samplers:
             raise ConfigError("give at least one sampler")
         if not self.protocols or any(p not in PROTOCOLS for p in self.protocols):
             raise ConfigError(f"protocols must be among {', '.join(PROTOCOLS)}, got {list(self.protocols)}")
-        if len(self.k) != 2 or not 0 < self.k[0] <= self.k[1]:
+        if len(self.k) != 2 or not self.k[0] <= self.k[1]:
             raise ConfigError(f"k must be a range low-high with 0 < low <= high, got {self.k}")
-        if len(self.size) != 2 or min(self.size) < 16:
-            raise ConfigError(f"size must be WIDTH x HEIGHT of at least 16 pixels each, got {self.size}")
+        if len(self.size) != 2:
+            raise ConfigError(f"size must be WIDTH x HEIGHT, got {self.size}")
+        crop = self.size[0] * self.size[1]
+        if self.k[1] > crop:
+            raise ConfigError(
+                f"k up to {self.k[1]} is more than the {crop} pixels of a {self.size[0]}x{self.size[1]} "
+                "training crop; lower k, or train on larger frames (size)"
+            )
         for name in (
             "batch",
             "scenes",
@@ -187,10 +199,8 @@ class TrainConfig:
             "checkpoint_every",
             "log_every",
         ):
-            if not _positive_int(getattr(self, name)):
-                raise ConfigError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
-        if self.seed is None or not (_positive_int(self.seed) or self.seed == 0):
-            raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")
+            setattr(self, name, check_count(getattr(self, name), name))
+        self.seed = check_seed_value(self.seed)
         if not (
             isinstance(self.uncertainty_weight, (int, float))
             and math.isfinite(self.uncertainty_weight)
@@ -201,12 +211,11 @@ class TrainConfig:
             raise ConfigError(
                 "uncertainty_weight > 0 needs a model with uncertainty; set it to 0 for a model without"
             )
-        if not (self.learning_rate > 0 and self.weight_decay >= 0):
-            raise ConfigError("learning_rate must be > 0 and weight_decay >= 0")
-        if not (self.workers == 0 or _positive_int(self.workers)):
-            raise ConfigError(f"workers must be a non-negative integer, got {self.workers!r}")
-        if self.threads is not None and not _positive_int(self.threads):
-            raise ConfigError(f"threads must be a positive integer, got {self.threads!r}")
+        self.learning_rate = check_number(self.learning_rate, "learning_rate", POSITIVE)
+        self.weight_decay = check_number(self.weight_decay, "weight_decay", Range(0.0))
+        self.workers = check_count(self.workers, "workers", 0, MAX_PROCESSES)
+        if self.threads is not None:
+            self.threads = check_count(self.threads, "threads", 1, MAX_PROCESSES)
         if self.precision not in PRECISIONS:
             raise ConfigError(f"precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
         if self.device not in ("cpu", "cuda") and not str(self.device).startswith("cuda:"):
@@ -229,10 +238,6 @@ class TrainResult:
     best_step: int | None
     resumed_from: int
     files: dict = field(default_factory=dict)
-
-
-def _positive_int(value) -> bool:
-    return not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value > 0
 
 
 def resolve_device(name: str) -> torch.device:

@@ -24,8 +24,8 @@ import numpy as np
 
 from ..errors import ConfigError, NotEnoughPixelsError, Remedy
 from ..intrinsics import Intrinsics
+from ..limits import check_count
 from ..normals import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
-from ..options import Range, check_number
 from ..registry import Registry
 from ..validation import as_depth, as_rgb, check_intrinsics, check_same_size, check_seed
 
@@ -268,7 +268,7 @@ def _build_request(
     depth, k, intrinsics, rgb, labels, normals, given, allow_fewer, allow_nonfinite
 ) -> SampleRequest:
     depth = as_depth(depth, allow_nonfinite=allow_nonfinite)
-    k = check_number(k, "k", Range(1), integer=True)
+    k = check_count(k, "k")
     intr = None if intrinsics is None else check_intrinsics(intrinsics, depth)
     rgb = None if rgb is None else as_rgb(rgb, depth)
     if labels is not None:
