@@ -17,7 +17,10 @@ from .conftest import REAL_FRAMES, colour_file, real_frame_dir
 
 
 def run_cli(capsys, *argv):
-    code = main([str(a) for a in argv])
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse refuses an argument (one line, exit code 2)
+        code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -154,7 +157,7 @@ def test_errors(frame, capsys):
     expect_error(capsys, frame, *d, "--intrinsics", "0,60,31.5,23.5", "-k", 5, match="positive")
     expect_error(capsys, frame, *d, "--intrinsics", "nan,60,31.5,23.5", "-k", 5, match="finite")
     expect_error(capsys, frame, *d, "--intrinsics", "nyu", "-k", 5, match="640x480")
-    expect_error(capsys, frame, *d, *i, "-k", 0, match="positive integer")
+    expect_error(capsys, frame, *d, *i, "-k", 0, match="must be an integer from 1 to")
     expect_error(capsys, frame, *d, *i, "-k", 10**6, match="only 3072")
     expect_error(capsys, frame, *d, *i, "-k", 5, "--sampler", "best", match="unknown sampler")
     expect_error(capsys, frame, *d, *i, "-k", 5, "--window", 4, match="odd")

@@ -41,6 +41,16 @@ def test_library_sample_refuses_a_huge_or_fractional_k_as_a_geosparse_error():
     assert gs.sample(depth, np.int64(5), intrinsics=intr, sampler="uniform", seed=0).k == 5
 
 
+def test_an_integer_option_beyond_64_bits_is_refused_where_it_is_parsed():
+    from geosparse.completion import check_backend_spec
+    from geosparse.samplers import check_sampler_spec
+
+    with pytest.raises(ConfigError, match="option max_iter of backend 'colorization' must be"):
+        check_backend_spec(f"colorization:max_iter={HUGE}")
+    with pytest.raises(ConfigError, match="option window of sampler 'geometry' must be"):
+        check_sampler_spec(f"geometry:window={HUGE}1")
+
+
 def test_sample_cli_refuses_a_huge_k_in_one_line(frame, capsys):  # noqa: F811
     line = refused(
         capsys,

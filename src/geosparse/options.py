@@ -13,7 +13,7 @@ is an error that lists the known ones, and every value must fit its annotation.
 
 Annotations understood (:func:`check_value`):
 
-- ``float``: a finite number; ``int``: an integer. Python and NumPy numbers both count; a bool
+- ``float``: a finite number; ``int``: an integer of at most 64 bits (:data:`MAX_INTEGER`). Python and NumPy numbers both count; a bool
   is never a number. The value comes back as a Python ``float`` or ``int``.
 - ``bool``; ``str``; any other class (an ``isinstance`` check); ``None``.
 - ``Literal[...]``: one of the values; strings match regardless of case and surrounding space,
@@ -174,10 +174,17 @@ def _bool(value):
     return bool(value) if isinstance(value, (bool, np.bool_)) else _REJECTED
 
 
+#: The largest integer an option takes: beyond a signed 64-bit integer NumPy, numba and torch
+#: overflow, so such a value is refused here rather than failing later with an OverflowError.
+MAX_INTEGER = 2**63 - 1
+
+
 def _int(value):
     if type(value) is int:  # the common case, without the slower ABC checks
-        return value
-    return int(value) if isinstance(value, numbers.Integral) and _is_number(value) else _REJECTED
+        return value if -MAX_INTEGER <= value <= MAX_INTEGER else _REJECTED
+    if isinstance(value, numbers.Integral) and _is_number(value) and -MAX_INTEGER <= value <= MAX_INTEGER:
+        return int(value)
+    return _REJECTED
 
 
 def _float(value):

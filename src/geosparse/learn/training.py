@@ -162,7 +162,13 @@ class TrainConfig:
         self.samplers = tuple(str(s) for s in self.samplers)
         self.protocols = tuple(str(p) for p in self.protocols)
         self.k = check_counts(self.k, "k")  # no int() first: 2.5 points or 1e30 are refused, not cut
-        self.size = check_counts(self.size, "size", 16, MAX_RENDER_SIDE)
+        try:
+            self.size = check_counts(self.size, "size", 16, MAX_RENDER_SIDE)
+        except (ConfigError, TypeError):
+            raise ConfigError(
+                f"size must be WIDTH x HEIGHT of at least 16 and at most {MAX_RENDER_SIDE} pixels each, "
+                f"got {self.size}"
+            ) from None
         self.scales = tuple(self.scales)
         if not self.scales or len(set(self.scales)) < len(self.scales):
             raise ConfigError(f"scales must be distinct positive integers, got {list(self.scales)}")
