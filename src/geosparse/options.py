@@ -14,7 +14,8 @@ is an error that lists the known ones, and every value must fit its annotation.
 Annotations understood (:func:`check_value`):
 
 - ``float``: a finite number; ``int``: an integer of at most 64 bits (:data:`MAX_INTEGER`).
-  Python and NumPy numbers both count; a bool is never a number. The value comes back as a Python ``float`` or ``int``.
+  Python and NumPy numbers both count; a bool is never a number. The value comes back as a
+  Python ``float`` or ``int``.
 - ``bool``; ``str``; any other class (an ``isinstance`` check); ``None``.
 - ``Literal[...]``: one of the values; strings match regardless of case and surrounding space,
   and come back in the declared spelling.
