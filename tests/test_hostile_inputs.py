@@ -552,7 +552,7 @@ def test_09_a_negative_seed_is_a_clean_error(frame, capsys):
         "--seed=-1",
         "--out",
         frame / "s.npy",
-        match="--seed: must be a non-negative integer",
+        match="--seed: must be an integer from 0 to",
     )
     refused(capsys, frame, *EVALUATE, "--seed=-1", "--out", frame / "run", match="--seed")
     refused(capsys, frame, "demo", "--seed=-1", "--out", frame / "demo", match="--seed")
@@ -852,7 +852,16 @@ def test_16_a_failed_evaluation_leaves_no_folder_and_no_lock(frame, capsys):
         frame / "r",
         match="no frames found",
     )
-    refused(capsys, frame, "demo", "--size", "0x0", "--out", frame / "d", match="width must be a positive")
+    refused(
+        capsys,
+        frame,
+        "demo",
+        "--size",
+        "0x0",
+        "--out",
+        frame / "d",
+        match="width must be an integer from 1 to",
+    )
     refused(
         capsys,
         frame,

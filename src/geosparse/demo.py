@@ -115,7 +115,7 @@ def run_demo(config: DemoConfig, out_dir) -> DemoResult:
     ``scene.png`` and ``summary.md`` are written together at the end, or neither.
     """
     outputs = OutputSet()
-    folder = outputs.folder(out_dir, "demo folder")
+    folder = outputs.folder(out_dir, "demo folder", owner="demo")
     scene_png = outputs.file(Path(out_dir) / "scene.png", "scene picture")
     summary_md = outputs.file(Path(out_dir) / "summary.md", "demo summary")
     outputs.check()

@@ -34,12 +34,19 @@ they are removed again only if the block fails and they are still empty.
 
 :func:`exclusive` keeps a second run of a resumable command out of an output folder while
 the first one writes into it.
+
+A folder output may name its ``owner``, the command whose folder it is (``evaluate``,
+``train``, ...). The commit records it in the folder's :data:`OWNER_FILE`, and :meth:`OutputSet.check`
+refuses a folder that another command owns: recorded so, or, in a folder written before owners
+were recorded, holding a file only that command writes (:data:`OWNER_SIGNATURES`). So one
+command's resume never replaces another's ``run.json`` or mixes its records into it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
 import os
 import secrets
 import tempfile
@@ -49,11 +56,28 @@ from pathlib import Path
 
 from .errors import ConfigError, OutputPathError
 
-__all__ = ["Output", "OutputSet", "Staging", "exclusive", "LOCK_FILE"]
+__all__ = [
+    "Output",
+    "OutputSet",
+    "Staging",
+    "exclusive",
+    "LOCK_FILE",
+    "OWNER_FILE",
+    "OWNER_SIGNATURES",
+    "folder_owner",
+]
 
 FILE, FOLDER = "file", "folder"
 #: The lock file of :func:`exclusive` in an output folder.
 LOCK_FILE = ".lock"
+#: The file of an output folder naming the command that owns it (JSON ``{"owner": "train"}``).
+OWNER_FILE = ".geosparse-owner.json"
+#: Files that only one owner writes: how a folder from before :data:`OWNER_FILE` is recognised.
+OWNER_SIGNATURES = {
+    "evaluate": ("results.jsonl",),
+    "sample-dataset": ("samples.jsonl",),
+    "train": ("last.safetensors", "best.safetensors", "train.csv"),
+}
 #: Longest file name (bytes) of the usual file systems (ext4, XFS, APFS, NTFS).
 _NAME_MAX = 255
 _UMASK = os.umask(0)
@@ -68,6 +92,7 @@ class Output:
     what: str
     kind: str
     suffixes: tuple[str, ...] = ()
+    owner: str | None = None
 
     def describe(self) -> str:
         return f"{self.what} {self.path}"
@@ -84,10 +109,14 @@ class Staging:
     def __init__(self) -> None:
         self.temps: dict[Output, Path] = {}
         self.created: list[Path] = []
+        self.claimed: list[Path] = []
 
     def __getitem__(self, output: Output) -> Path:
         if output.kind == FOLDER:
             self._make_folders(output.path)
+            if output.owner is not None and not (output.path / OWNER_FILE).is_file():
+                _write_owner(output.path, output.owner)
+                self.claimed.append(output.path / OWNER_FILE)
             return output.path
         if output not in self.temps:
             self._make_folders(output.path.parent)
@@ -105,6 +134,10 @@ class Staging:
             self.created.append(path)
 
     def discard(self) -> None:
+        for marker in self.claimed:  # a failed block that wrote nothing there claims no folder
+            with contextlib.suppress(OSError):
+                if {p.name for p in marker.parent.iterdir()} <= {OWNER_FILE, LOCK_FILE}:
+                    marker.unlink()
         for tmp in self.temps.values():
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
@@ -130,9 +163,10 @@ class OutputSet:
         """Register an output file; ``suffixes`` (lower case, with the dot) are those allowed."""
         return self._add(Output(Path(path), what, FILE, tuple(suffixes)))
 
-    def folder(self, path, what: str) -> Output:
-        """Register an output folder (it may exist already: resumable outputs)."""
-        return self._add(Output(Path(path), what, FOLDER))
+    def folder(self, path, what: str, owner: str | None = None) -> Output:
+        """Register an output folder (it may exist already: resumable outputs); ``owner`` names
+        the command whose folder it is: one that another command owns is refused."""
+        return self._add(Output(Path(path), what, FOLDER, owner=owner))
 
     def _add(self, output: Output) -> Output:
         self._outputs.append(output)
@@ -164,6 +198,7 @@ class OutputSet:
                 )
             seen[resolved] = output
             _check_writable(output)
+            _check_owner(output)
 
     # ------------------------------------------------------------------ writing
     @contextlib.contextmanager
@@ -240,6 +275,44 @@ def _check_kind(output: Output) -> None:
         raise OutputPathError(
             f"{output.describe()} is not a regular file (a device or pipe); give a file name"
         )
+
+
+def folder_owner(folder: Path) -> tuple[str, str] | None:
+    """(owner, evidence) of an existing output folder: its :data:`OWNER_FILE`, else a file of
+    :data:`OWNER_SIGNATURES`; None for a folder no command owns (or no folder)."""
+    folder = Path(folder)
+    marker = folder / OWNER_FILE
+    if marker.is_file():
+        try:
+            owner = json.loads(marker.read_text())["owner"]
+        except (OSError, ValueError, KeyError, TypeError):
+            raise OutputPathError(
+                f"{marker} does not name the command that owns {folder}; restore it or use another folder"
+            ) from None
+        return str(owner), OWNER_FILE
+    for owner, names in OWNER_SIGNATURES.items():
+        for name in names:
+            if (folder / name).is_file():
+                return owner, name
+    return None
+
+
+def _check_owner(output: Output) -> None:
+    if output.owner is None or output.kind != FOLDER or not output.path.is_dir():
+        return
+    found = folder_owner(output.path)
+    if found is not None and found[0] != output.owner:
+        owner, evidence = found
+        raise OutputPathError(
+            f"{output.describe()} is the output folder of 'geosparse {owner}' (it holds {evidence}); "
+            f"'{output.owner}' does not write into another command's folder: give another folder"
+        )
+
+
+def _write_owner(folder: Path, owner: str) -> None:
+    tmp = folder / f".{OWNER_FILE}.{secrets.token_hex(6)}"
+    tmp.write_text(json.dumps({"owner": owner}) + "\n")
+    os.replace(tmp, folder / OWNER_FILE)
 
 
 def _check_writable(output: Output) -> None:

@@ -76,7 +76,7 @@ def run(args) -> int:
     from ..demo import input_error_table, run_demo
 
     outputs = command_outputs(args)
-    folder = outputs.folder(args.out, "--out")
+    folder = outputs.folder(args.out, "--out", owner="demo")
     outputs.check()
     config = build_config(args)
     with outputs.commit() as staged:

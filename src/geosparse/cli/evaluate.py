@@ -194,7 +194,7 @@ def run(args) -> int:
     from ..evaluation import run_evaluation
 
     outputs = command_outputs(args, "path")
-    folder = outputs.folder(args.out, "--out")
+    folder = outputs.folder(args.out, "--out", owner="evaluate")
     outputs.check()
     config = build_config(args)
     executor = build_executor(args)

@@ -65,13 +65,18 @@ def run(args) -> int:
     from ..evaluation.sample_dataset import MANIFEST_FILE, sample_dataset
 
     outputs = command_outputs(args, "path")
-    folder = outputs.folder(args.out, "--out")
+    folder = outputs.folder(args.out, "--out", owner="sample-dataset")
     outputs.check()
     config = build_config(args)
     executor = build_executor(args)
     with outputs.commit() as staged:
         result = sample_dataset(config, staged[folder], executor=executor)
     files = result.manifest["files"]
+    if result.n_redone:
+        print(
+            f"note: {result.n_redone} files logged in {args.out}/samples.jsonl were missing or no longer "
+            "matched their sha256 (changed on disk); they were drawn and written again"
+        )
     print(
         f"wrote {result.n_run} units now; {args.out} holds {len(files)} files; see {args.out}/{MANIFEST_FILE}"
     )

@@ -221,9 +221,9 @@ def build_config(args):
 
 def run(args) -> int:
     outputs = command_outputs(args, "path")
-    outputs.folder(args.out, "--out")
+    outputs.folder(args.out, "--out", owner="train")
     if args.cache:
-        outputs.folder(args.cache, "--cache")
+        outputs.folder(args.cache, "--cache", owner="scene cache")
     outputs.check()
     config = build_config(args)
     with outputs.commit():

@@ -22,6 +22,7 @@ import math
 import os
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +59,7 @@ __all__ = [
     "evaluate_pending",
     "ResultsStore",
     "RESULTS_FILE",
+    "unique_records",
     "CONFIG_FILE",
 ]
 
@@ -264,11 +266,12 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
     or a successful one on disk, is never appended again.
     """
     store = ResultsStore(out / RESULTS_FILE, check=record_problem)
-    _check_compatible(config, out, has_results=bool(store.records()))
+    stored = unique_records(store.records(), store.path)
+    _check_compatible(config, out, has_results=bool(stored))
     dataset = _open(config)
     frames = _select_frames(dataset, config)
     _remember_settings(config, out)  # only once the dataset opened: a typo must not stick
-    finished = {unit_key(r) for r in store.records() if r.get("status") == "ok"}
+    finished = {unit_key(r) for r in stored if r.get("status") == "ok"}
     todo = [
         FrameTask(pos, fid, tuple(u for u in frame_units(fid, config) if u not in finished))
         for pos, fid in frames
@@ -287,13 +290,55 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
             bar.update(1)
             if postfix := session.progress():
                 bar.set_postfix(postfix, refresh=False)
-    return RunRecords(store.records(), frames, dataset, n_pending)
+    return RunRecords(unique_records(store.records(), store.path, quiet=True), frames, dataset, n_pending)
+
+
+def unique_records(records: list[dict], path, quiet: bool = False) -> list[dict]:
+    """``records`` with at most one successful record per unit.
+
+    A successful record repeated exactly (a file joined twice, say) is dropped, with a warning
+    unless ``quiet``; two successful records of one unit that differ are
+    :class:`~geosparse.errors.ConfigError` naming the unit: which one holds is not for the
+    report to guess. Failed records stay (a unit may fail before it succeeds).
+    """
+    kept, first, dropped = [], {}, []
+    for record in records:
+        if record.get("status") != "ok":
+            kept.append(record)
+            continue
+        key = unit_key(record)
+        if key not in first:
+            first[key] = record
+            kept.append(record)
+        elif record == first[key]:
+            dropped.append(key)
+        else:
+            frame, k, sampler, seed, backend = key
+            fields = sorted(
+                n for n in record.keys() | first[key].keys() if record.get(n) != first[key].get(n)
+            )
+            raise ConfigError(
+                f"{path} holds two different successful records of frame {frame!r} K={k} {sampler!r} "
+                f"seed {seed} {backend!r} (they differ in {', '.join(fields[:4])}); remove the wrong line "
+                "to resume"
+            )
+    if dropped and not quiet:
+        frame, k, sampler, seed, backend = dropped[0]
+        warnings.warn(
+            f"{path} holds {len(dropped)} exact repeats of successful records (the first: frame {frame!r} "
+            f"K={k} {sampler!r} seed {seed} {backend!r}); each unit is counted once",
+            stacklevel=2,
+        )
+    return kept
 
 
 @contextlib.contextmanager
-def run_folder(job, dataset_path, out_dir, executor=None) -> Iterator[tuple[object, Path]]:
+def run_folder(
+    job, dataset_path, out_dir, executor=None, owner: str = "evaluate"
+) -> Iterator[tuple[object, Path]]:
     """Check ``out_dir`` as the output folder of a run over a dataset (not the dataset's own
-    ``dataset_path``, writable; :class:`~geosparse.outputs.OutputSet`), start ``executor``
+    ``dataset_path``, writable, not another command's than ``owner``'s;
+    :class:`~geosparse.outputs.OutputSet`), start ``executor``
     (default :class:`~geosparse.executors.LocalExecutor`) on ``job``, then create the folder and
     hold its :func:`exclusive` lock; yields the executor session and the folder.
 
@@ -302,7 +347,7 @@ def run_folder(job, dataset_path, out_dir, executor=None) -> Iterator[tuple[obje
     """
     outputs = OutputSet()
     outputs.input(dataset_path, "dataset path")
-    folder = outputs.folder(out_dir, "output folder")
+    folder = outputs.folder(out_dir, "output folder", owner=owner)
     outputs.check()
     executor = executor or LocalExecutor()
     with executor.start(job) as session, outputs.commit() as staged, exclusive(staged[folder]):

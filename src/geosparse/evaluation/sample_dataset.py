@@ -231,6 +231,8 @@ class SampleDatasetResult:
     manifest: dict
     n_run: int
     out_dir: Path
+    #: Logged files found missing or changed on disk (not the logged sha256), drawn again.
+    n_redone: int = 0
 
     @property
     def n_failed(self) -> int:
@@ -240,7 +242,13 @@ class SampleDatasetResult:
 def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> SampleDatasetResult:
     """Write (or complete) the sparse inputs of ``config`` into ``out_dir`` (see the module doc)."""
     started = time.time()
-    with run_folder(SampleDatasetJob(config), config.dataset_options.get("path"), out_dir, executor) as (
+    with run_folder(
+        SampleDatasetJob(config),
+        config.dataset_options.get("path"),
+        out_dir,
+        executor,
+        owner="sample-dataset",
+    ) as (
         session,
         out,
     ):
@@ -250,7 +258,7 @@ def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> Sampl
         _check_names(frames)
         with atomic_write(out / SETTINGS_FILE) as tmp:
             tmp.write_text(json.dumps(config.fixed_settings(), indent=2, sort_keys=True) + "\n")
-        done = _complete_units(log.records(), out)
+        done, stale = _complete_units(log.records(), out)
         todo = [
             FrameTask(pos, fid, tuple(u for u in config.units(fid) if u not in done)) for pos, fid in frames
         ]
@@ -274,12 +282,17 @@ def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> Sampl
                     bar.set_postfix(postfix, refresh=False)
         executed_on = session.describe()
         session.close()
-        manifest = build_manifest(config, [fid for _, fid in frames], log.records())
+        entries = [e for i, e in enumerate(log.records()) if i not in stale]  # appends come after
+        manifest = build_manifest(config, [fid for _, fid in frames], entries)
         run = {
             "command": list(config.command) if config.command else sys.argv,
             "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
             "wall_time_s": time.time() - started,
-            "units": {"in_grid": sum(len(config.units(f)) for _, f in frames), "run_now": n_pending},
+            "units": {
+                "in_grid": sum(len(config.units(f)) for _, f in frames),
+                "run_now": n_pending,
+                "redone_missing_or_changed": len(stale),
+            },
             "executor": executed_on,
         }
         _write_together(
@@ -289,7 +302,7 @@ def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> Sampl
                 RUN_FILE: json.dumps(run, indent=2, default=str) + "\n",
             },
         )
-        return SampleDatasetResult(manifest, n_pending, out)
+        return SampleDatasetResult(manifest, n_pending, out, len(stale))
 
 
 def _write_together(out: Path, texts: dict[str, str]) -> None:
@@ -316,16 +329,36 @@ def _write(out: Path, entry: dict) -> dict:
     return {**entry, "file": name, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
 
-def _complete_units(entries: list[dict], out: Path) -> set:
-    """Units with a logged archive that is on disk, at the unit's own path, with the logged size."""
-    done = set()
-    for e in entries:
-        unit = (e["frame"], e["k"], e["seed"])
-        if e["status"] == "ok" and e["file"] == unit_file(*unit):
-            path = out / e["file"]
-            if path.is_file() and path.stat().st_size == e["bytes"]:
-                done.add(unit)
-    return done
+def _complete_units(entries: list[dict], out: Path) -> tuple[set, set]:
+    """The units with a logged archive on disk at the unit's own path whose bytes are the logged
+    ones (size and sha256), and the positions in ``entries`` of the successful entries whose
+    file is missing or no longer holds them (changed on disk: the unit is drawn again).
+
+    Only a unit's last successful entry counts: an earlier one describes a file since replaced.
+    """
+    last: dict[tuple, int] = {}
+    for i, e in enumerate(entries):
+        if e["status"] == "ok":
+            last[(e["frame"], e["k"], e["seed"])] = i
+    done, stale = set(), set()
+    for unit, i in last.items():
+        e = entries[i]
+        path = out / e["file"]
+        if e["file"] != unit_file(*unit):
+            continue
+        if path.is_file() and path.stat().st_size == e["bytes"] and _sha256(path) == e["sha256"]:
+            done.add(unit)
+        else:
+            stale.add(i)
+    return done, stale
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def build_manifest(config: SampleDatasetConfig, frame_ids: list[str], entries: list[dict]) -> dict:

@@ -561,9 +561,9 @@ def train(config: TrainConfig, *, on_step: Callable[[int, dict], None] | None = 
     """
     outputs = OutputSet()
     outputs.input(config.dataset_options.get("path"), "dataset path")
-    folder = outputs.folder(config.out, "output folder")
+    folder = outputs.folder(config.out, "output folder", owner="train")
     if config.cache is not None:
-        outputs.folder(config.cache, "scene cache folder")
+        outputs.folder(config.cache, "scene cache folder", owner="scene cache")
     outputs.check()
     device = resolve_device(config.device)
     check_samplers(config.samplers)
