@@ -556,11 +556,11 @@ def test_09_a_negative_seed_is_a_clean_error(frame, capsys):
     )
     refused(capsys, frame, *EVALUATE, "--seed=-1", "--out", frame / "run", match="--seed")
     refused(capsys, frame, "demo", "--seed=-1", "--out", frame / "demo", match="--seed")
-    with pytest.raises(ConfigError, match="non-negative"):
+    with pytest.raises(ConfigError, match="seed must be an integer from 0"):
         gs.sample(np.load(frame / "m.npy"), 5, sampler="uniform", seed=-1)
-    with pytest.raises(ConfigError, match="non-negative"):
+    with pytest.raises(ConfigError, match="seed must be an integer from 0"):
         SyntheticDataset(frames=1, seed=-1)
-    with pytest.raises(ConfigError, match="non-negative"):
+    with pytest.raises(ConfigError, match="seed must be an integer from 0"):
         EvaluationConfig(dataset="hostile-planes", seeds=(0, -1))
 
 

@@ -475,7 +475,10 @@ def test_tiny_model_overfits_a_few_frames_far_below_linear(tmp_path):
 )
 def test_train_cli_rejects_bad_input_and_writes_nothing(tmp_path, capsys, args, message):
     out = tmp_path / "run"
-    code = main(["train", "--out", str(out), "--steps", "2", "--no-progress", *args])
+    try:
+        code = main(["train", "--out", str(out), "--steps", "2", "--no-progress", *args])
+    except SystemExit as exc:  # argparse refuses the value itself (one line, exit code 2)
+        code = exc.code
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: ") and message in err and err.count("\n") == 1
     assert not out.exists()

@@ -16,6 +16,12 @@ raises outside a unit (the dataset cannot be opened there, a backend cannot be b
 the run with that error. A driver that is killed takes its actors with it; the same command
 resumes from what was written.
 
+A local Ray instance that the executor starts itself (no ``address``, no ``RAY_ADDRESS``) lives
+no longer than the command: a watchdog process (:mod:`geosparse.ray_watchdog`) ends every
+process of that instance when the driver ends, normally or by SIGKILL. Its session folders go
+under ``temp_dir`` (default :func:`default_ray_temp_dir`: ``$GEOSPARSE_RAY_TMPDIR``, else
+``$XDG_CACHE_HOME/geosparse/ray``, else ``~/.cache/geosparse/ray``), not Ray's ``/tmp/ray``.
+
 Ray is imported here and nowhere else in geosparse: ``import geosparse`` and the local
 executor never load it. Its absence is reported as :class:`~geosparse.errors.ExecutorError`.
 """
@@ -27,17 +33,22 @@ import logging
 import math
 import os
 import platform
+import secrets
 import socket
+import subprocess
+import sys
 import time
 import warnings
 from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError, ExecutorError, GeosparseError
 from .executors import FrameJob, FrameTask
 from .limits import MAX_PROCESSES, check_count
+from .ray_watchdog import TOKEN_VARIABLE
 
 try:
     import ray
@@ -47,7 +58,7 @@ except ImportError:
         "the Ray executor needs Ray, which is not installed; pip install 'geosparse[ray]'"
     ) from None
 
-__all__ = ["RayExecutor", "RaySession", "DEFAULT_MAX_RETRIES"]
+__all__ = ["RayExecutor", "RaySession", "DEFAULT_MAX_RETRIES", "default_ray_temp_dir"]
 
 #: Workers that may die holding one frame before its remaining units are recorded as failed.
 DEFAULT_MAX_RETRIES = 3
@@ -114,6 +125,8 @@ class RayExecutor:
     gpus_per_worker, cpus_per_worker : resources each actor reserves (fractions allowed).
     max_retries : workers that may die holding one frame before its units are given up.
     start_timeout_s : how long to wait for a worker to start before the run is stopped.
+    temp_dir : where a Ray instance started here keeps its session folders (absolute; default
+        :func:`default_ray_temp_dir`). Not used when joining a cluster.
     """
 
     address: str | None = None
@@ -122,6 +135,7 @@ class RayExecutor:
     cpus_per_worker: float = 1.0
     max_retries: int = DEFAULT_MAX_RETRIES
     start_timeout_s: float = 600.0
+    temp_dir: str | None = None
 
     name = "ray"
 
@@ -143,8 +157,15 @@ class RayExecutor:
         """Check the job, join or start Ray, start the workers; wait for the first one."""
         job.check()
         started_here = not ray.is_initialized()
+        watchdog = None
         if started_here:
-            self._init()
+            watchdog = None if self._joins() else _Watchdog()
+            try:
+                self._init(watchdog)
+            except BaseException:
+                if watchdog is not None:
+                    watchdog.close()
+                raise
         session = None
         try:
             session = RaySession(job, self, self._worker_count(local=started_here and not self._joins()))
@@ -155,17 +176,25 @@ class RayExecutor:
                 session.close()
             if started_here:
                 ray.shutdown()
+            if watchdog is not None:
+                watchdog.close()
 
     def _joins(self) -> bool:
         return bool(self.address or os.environ.get("RAY_ADDRESS"))
 
-    def _init(self) -> None:
+    def _init(self, watchdog: _Watchdog | None) -> None:
         options: dict = {"logging_level": logging.WARNING, "configure_logging": True}
         if not self._joins():
             options["include_dashboard"] = False
+            temp_dir = Path(self.temp_dir) if self.temp_dir else default_ray_temp_dir()
+            if not temp_dir.is_absolute():
+                raise ConfigError(f"the Ray temp_dir must be an absolute path, got {str(temp_dir)!r}")
+            temp_dir.mkdir(parents=True, exist_ok=True)
+            options["_temp_dir"] = str(temp_dir)
         _check_reachable(self.address or os.environ.get("RAY_ADDRESS"))
         try:
-            ray.init(address=self.address, **options)
+            with watchdog.marking() if watchdog else contextlib.nullcontext():
+                ray.init(address=self.address, **options)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = self.address or os.environ.get("RAY_ADDRESS") or "this machine"
             raise ExecutorError(
@@ -193,6 +222,62 @@ class RayExecutor:
                 )
             warnings.warn(f"{message}; the others start when there is room", stacklevel=3)
         return wanted
+
+
+def default_ray_temp_dir() -> Path:
+    """Where a Ray instance started by geosparse keeps its session folders:
+    ``$GEOSPARSE_RAY_TMPDIR``, else ``$XDG_CACHE_HOME/geosparse/ray``, else
+    ``~/.cache/geosparse/ray``."""
+    if os.environ.get("GEOSPARSE_RAY_TMPDIR"):
+        return Path(os.environ["GEOSPARSE_RAY_TMPDIR"]).expanduser().absolute()
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache).expanduser().absolute() / "geosparse" / "ray"
+
+
+class _Watchdog:
+    """The :mod:`~geosparse.ray_watchdog` process of a Ray instance started here.
+
+    It holds the read end of a pipe whose write end only this process has (not inheritable), so
+    the kernel closes it when this process ends, however it ends; the processes Ray starts
+    while :meth:`marking` carry the watchdog's token in their environment.
+    """
+
+    def __init__(self) -> None:
+        self.token = secrets.token_hex(16)
+        read, self._write = os.pipe()  # both ends non-inheritable (PEP 446)
+        environment = {k: v for k, v in os.environ.items() if k != TOKEN_VARIABLE}
+        try:
+            self.process = subprocess.Popen(
+                [sys.executable, str(Path(__file__).with_name("ray_watchdog.py")), self.token],
+                stdin=read,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                env=environment,
+                start_new_session=True,  # not in the terminal's process group: Ctrl-C is the driver's
+            )
+        finally:
+            os.close(read)
+
+    @contextlib.contextmanager
+    def marking(self) -> Iterator[None]:
+        """Processes started in the block (Ray's) inherit the token; the variable is restored after."""
+        previous = os.environ.get(TOKEN_VARIABLE)
+        os.environ[TOKEN_VARIABLE] = self.token
+        try:
+            yield
+        finally:
+            if previous is None:
+                os.environ.pop(TOKEN_VARIABLE, None)
+            else:
+                os.environ[TOKEN_VARIABLE] = previous
+
+    def close(self) -> None:
+        """End the instance's remaining processes now (the watchdog's end of file) and wait."""
+        if self._write is not None:
+            os.close(self._write)
+            self._write = None
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.process.wait(timeout=30)
 
 
 class RaySession:

@@ -76,6 +76,27 @@ class Intrinsics:
         return cls(k[0, 0], k[1, 1], k[0, 2], k[1, 2], width, height)
 
     @classmethod
+    def _from_numbers(cls, values) -> Intrinsics:
+        """From ``(fx, fy, cx, cy)``, ``(fx, fy, cx, cy, width, height)`` or a 3×3 matrix."""
+        try:
+            arr = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise IntrinsicsError(f"intrinsics {values!r} contains a value that is not a number") from None
+        if arr.shape == (3, 3):
+            return cls.from_matrix(arr)
+        if arr.shape not in ((4,), (6,)):
+            raise IntrinsicsError(
+                f"intrinsics of shape {arr.shape} must be (fx, fy, cx, cy), (fx, fy, cx, cy, width, height) "
+                "or a 3x3 camera matrix"
+            )
+        size = [None, None]
+        if arr.size == 6:
+            if not all(np.isfinite(v) and v == int(v) and v > 0 for v in arr[4:]):
+                raise IntrinsicsError(f"intrinsics width and height must be positive integers, got {arr[4:]}")
+            size = [int(v) for v in arr[4:]]
+        return cls(*(float(v) for v in arr[:4]), *size)
+
+    @classmethod
     def from_string(cls, text: str) -> Intrinsics:
         """Parse ``"fx,fy,cx,cy"`` (optionally ``",width,height"``)."""
         parts = [p.strip() for p in text.split(",")]
@@ -123,9 +144,13 @@ class Intrinsics:
 
     @classmethod
     def parse(cls, spec) -> Intrinsics:
-        """Accept an :class:`Intrinsics`, a preset name, a file path or ``"fx,fy,cx,cy"``."""
+        """Accept an :class:`Intrinsics`, a preset name, a file path, ``"fx,fy,cx,cy"``, a tuple,
+        list or array of ``(fx, fy, cx, cy)`` (or ``(fx, fy, cx, cy, width, height)``), or a 3×3
+        camera matrix."""
         if isinstance(spec, Intrinsics):
             return spec
+        if isinstance(spec, (tuple, list, np.ndarray)):
+            return cls._from_numbers(spec)
         text = str(spec).strip()
         if text.lower() in PRESETS:
             return PRESETS[text.lower()]

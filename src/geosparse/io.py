@@ -103,21 +103,28 @@ def load_depth(
         conversion: giving a scale for them raises :class:`InvalidDepthError`.
     allow_nonfinite : treat NaN/inf in ``.npy`` files as missing instead of raising.
     plausible : the median depth expected of the sensor (:func:`depth_range`: ``indoor``,
-        ``outdoor``, ``"LO:HI"`` metres); a 16-bit PNG whose median falls outside it warns
-        (:class:`DepthScaleWarning`: probably the wrong scale).
+        ``outdoor``, ``"LO:HI"`` metres); a file of any format whose median falls outside it
+        warns (:class:`DepthScaleWarning`: probably the wrong scale, or a float ``.npy`` in
+        millimetres).
     """
     plausible = depth_range(plausible)
     path = check_input_file(path, "depth file")
     suffix = path.suffix.lower()
+    units = f"with scale {PNG_DEFAULT_SCALE if scale is None else scale:g} units/m"
     if suffix == ".npy":
         depth = _load_npy(path, scale)
+        if np.issubdtype(depth.dtype, np.floating) and not takes_scale(path):
+            units = "read as metres (a float .npy)"
     elif suffix == ".pgm":
         if scale is not None:
             raise _scale_error(path, "an NYU raw .pgm, whose conversion to metres is fixed")
         depth = load_nyu_raw_pgm(path)
+        units = "from the NYU raw conversion"
     else:
-        depth = _load_png_depth(path, PNG_DEFAULT_SCALE if scale is None else scale, plausible)
-    return as_depth(depth, allow_nonfinite=allow_nonfinite, name=f"depth in {path}")
+        depth = _load_png_depth(path, PNG_DEFAULT_SCALE if scale is None else scale)
+    depth = as_depth(depth, allow_nonfinite=allow_nonfinite, name=f"depth in {path}")
+    _warn_if_implausible(depth, path, units, plausible)  # every format: float .npy in mm too
+    return depth
 
 
 def takes_scale(path) -> bool:
@@ -254,7 +261,7 @@ def _read_npy(path: Path) -> np.ndarray:
         del mapped
 
 
-def _load_png_depth(path: Path, scale: float, plausible=PLAUSIBLE_MEDIAN_M) -> np.ndarray:
+def _load_png_depth(path: Path, scale: float) -> np.ndarray:
     if not (scale > 0 and np.isfinite(scale)):
         raise InvalidDepthError(f"depth scale must be positive units per metre, got {scale}")
     with _open_image(path) as img:
@@ -263,23 +270,38 @@ def _load_png_depth(path: Path, scale: float, plausible=PLAUSIBLE_MEDIAN_M) -> n
         raise _fail(path, f"a depth image must have one channel, this one has shape {arr.shape}")
     if not np.issubdtype(arr.dtype, np.integer) or arr.dtype.itemsize < 2:
         raise _fail(path, f"a depth PNG must hold 16-bit integers, this one is {arr.dtype}")
-    depth = arr.astype(np.float32) / np.float32(scale)
-    _warn_if_implausible(depth, path, scale, plausible)
-    return depth
+    return arr.astype(np.float32) / np.float32(scale)
 
 
-def _warn_if_implausible(depth: np.ndarray, path: Path, scale: float, plausible=PLAUSIBLE_MEDIAN_M) -> None:
-    """Warn when the median depth lies outside ``plausible`` (low, high) metres."""
+#: What to check when a depth file's median looks wrong, by how it was read.
+_SCALE_ADVICE = {
+    "read as metres (a float .npy)": "a float .npy must hold metres: divide millimetres by 1000 "
+    "before saving it, or save integer millimetres and give --depth-scale",
+    "from the NYU raw conversion": "is it an NYU raw Kinect frame?",
+}
+
+
+def _warn_if_implausible(
+    depth: np.ndarray, path: Path, units: str, plausible: tuple[float, float] = PLAUSIBLE_MEDIAN_M
+) -> None:
+    """Warn (:class:`DepthScaleWarning`) when the median valid depth of a loaded file lies
+    outside ``plausible`` (metres): whatever the format, the units are probably wrong.
+
+    ``units`` says how the file's values became metres (``"with scale 1000 units/m"``,
+    ``"read as metres (a float .npy)"``); the advice follows from it.
+    """
     valid = depth[depth > 0]
     if valid.size == 0:
         return
     median = float(np.median(valid))
     lo, hi = plausible
     if not lo <= median <= hi:
+        advice = _SCALE_ADVICE.get(
+            units, "check --depth-scale (1000 for millimetres, 5000 for TUM, 256 for KITTI)"
+        )
         warnings.warn(
-            f"{path}: median depth {median:.3g} m with scale {scale:g} units/m looks wrong for a "
-            f"sensor of {lo:g}-{hi:g} m; check --depth-scale (1000 for millimetres, 5000 for TUM, "
-            "256 for KITTI), or give the range: --depth-range outdoor (0.5-120 m) or LO:HI",
+            f"{path}: median depth {median:.3g} m {units} looks wrong for a sensor of {lo:g}-{hi:g} m; "
+            f"{advice}, or give the range: --depth-range outdoor (0.5-120 m) or LO:HI",
             DepthScaleWarning,
             stacklevel=3,
         )

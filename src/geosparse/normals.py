@@ -187,10 +187,15 @@ def check_window_fits(window: int, shape: tuple[int, ...]) -> None:
     window holds the whole image: it would only cost memory (window rows of running sums)."""
     height, width = shape[-2:]
     largest = 2 * max(height, width) - 1
+    if window > largest and largest < 3:
+        raise ConfigError(
+            f"the {width}x{height} image is too small for surface normals: the smallest window (3) "
+            "already holds it whole; use a sampler without geometry (uniform) or a larger frame"
+        )
     if window > largest:
         raise ConfigError(
             f"window {window} is too large for the {width}x{height} image: a window of {largest} "
-            "already holds the whole image from every pixel; use a small odd window such as 5 or 7"
+            f"already holds the whole image from every pixel; use an odd window of at most {largest}"
         )
 
 

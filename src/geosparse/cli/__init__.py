@@ -45,6 +45,9 @@ FLAGS = {
     "allow_nonfinite": ("nonfinite_as_invalid", "--nonfinite-as-invalid"),
     "scale": ("depth_scale", "--depth-scale"),
     "intrinsics": ("intrinsics", "--intrinsics"),
+    "k": ("k", "--k"),
+    "size": ("size", "--size"),
+    "validation_scenes": ("validation_scenes", "--validation-scenes"),
 }
 SPECIFIC_FLAGS = {"scale": ("input_depth_scale", "--input-depth-scale")}
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ShapeMismatchError
 from ..intrinsics import Intrinsics
 from ..registry import Registry
 
@@ -50,6 +51,21 @@ class Frame:
     labels: np.ndarray | None = None
     eval_mask: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Refuse arrays of different sizes here, at the frame's own sizes and naming it, rather
+        than later at a padded or cropped size that the reader never had."""
+        size = np.shape(self.depth)[:2]
+        arrays = {"rgb": self.rgb, "gt": self.gt, "labels": self.labels, "eval_mask": self.eval_mask}
+        arrays["extra['sparse']"] = self.extra.get("sparse") if isinstance(self.extra, dict) else None
+        for name, array in arrays.items():
+            if array is not None and np.shape(array)[:2] != size:
+                h, w = size
+                oh, ow = np.shape(array)[:2] if np.ndim(array) >= 2 else (None, None)
+                raise ShapeMismatchError(
+                    f"frame {self.id!r}: its {name} is {ow}x{oh} but its depth is {w}x{h}; every array "
+                    "of a frame must have the depth's size (check the dataset's files)"
+                )
 
 
 #: The dataset readers: built-in ones, installed packages' ``geosparse.datasets`` entry points,

@@ -26,7 +26,7 @@ import torch
 from tqdm import tqdm
 
 from ..datasets import Frame, open_dataset
-from ..errors import ConfigError, ShapeMismatchError
+from ..errors import ConfigError, Remedy, ShapeMismatchError
 from ..intrinsics import Intrinsics
 from ..io import atomic_write
 from ..samplers import check_sampler_spec, sample
@@ -319,7 +319,8 @@ class TrainingTransform:
         if h < height or w < width:
             raise ShapeMismatchError(
                 f"frame {item['id']} is {w}x{h}, smaller than the training size {width}x{height}; "
-                "give a smaller --size"
+                "give a smaller size",
+                remedies=(Remedy("give a smaller size", "size", "give a smaller {flag}"),),
             )
         top = int(rng.integers(h - height + 1)) if self.augment else (h - height) // 2
         left = int(rng.integers(w - width + 1)) if self.augment else (w - width) // 2

@@ -41,7 +41,7 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from ..datasets import open_dataset
-from ..errors import ConfigError, ModelUnavailableError
+from ..errors import ConfigError, ModelUnavailableError, Remedy
 from ..io import atomic_write
 from ..limits import (
     MAX_PROCESSES,
@@ -195,7 +195,11 @@ class TrainConfig:
         if self.k[1] > crop:
             raise ConfigError(
                 f"k up to {self.k[1]} is more than the {crop} pixels of a {self.size[0]}x{self.size[1]} "
-                "training crop; lower k, or train on larger frames (size)"
+                "training crop; lower k, or give a larger size",
+                remedies=(
+                    Remedy("lower k", "k", "lower {flag}"),
+                    Remedy("give a larger size", "size", "give a larger {flag}"),
+                ),
             )
         for name in (
             "batch",
@@ -362,7 +366,8 @@ def _parts(config: TrainConfig, frames) -> tuple[list, list, dict]:
     if len(frames) <= n_val:
         raise ConfigError(
             f"dataset {config.dataset!r} has {len(frames)} frames; training needs more than the "
-            f"{n_val} validation frames (lower validation_scenes)"
+            f"{n_val} validation frames (lower validation_scenes)",
+            remedies=(Remedy("lower validation_scenes", "validation_scenes", "lower {flag}"),),
         )
     train_part = _Slice(frames, 0, len(frames) - n_val)
     val_part = _Slice(frames, len(frames) - n_val, len(frames))

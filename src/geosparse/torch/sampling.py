@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import torch
 
 from ..errors import ConfigError, NotEnoughPixelsError, UnknownNameError
+from ..limits import check_count
 from ..normals import DEFAULT_NORMALS
 from ..options import check_value, parse_spec
 from ..reliability import DEFAULT_BETA
@@ -163,8 +164,7 @@ def sample(
             f"unknown options {unknown} for the batched sampler {name!r}; "
             f"it takes {sorted(_OPTIONS[name]) or 'none'}"
         )
-    if isinstance(k, bool) or int(k) != k or k <= 0:
-        raise ConfigError(f"k must be a positive integer, got {k!r}")
+    k = check_count(k, "k")
     weight = options.pop("weight", "geometry" if name == "geometry" else "uniform")
     if weight not in _WEIGHTS:
         raise ConfigError(f"weight must be one of {', '.join(_WEIGHTS)}, got {weight!r}")

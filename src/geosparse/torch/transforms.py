@@ -21,6 +21,7 @@ import torch
 
 from ..errors import ConfigError, ShapeMismatchError, UnknownNameError
 from ..intrinsics import Intrinsics
+from ..limits import check_count, check_seed_value, count_range
 from ..options import parse_spec
 from ..reliability import reliability
 from ..samplers import available_samplers, sample
@@ -141,18 +142,17 @@ class SparseDepthTransform:
 
 def _check_k(k) -> tuple[int, int]:
     low, high = (k, k) if np.ndim(k) == 0 else tuple(k) if len(k) == 2 else (None, None)
-    for value in (low, high):
-        if value is None or isinstance(value, bool) or int(value) != value or value <= 0:
-            raise ConfigError(f"k must be a positive integer or a (low, high) pair of them, got {k!r}")
+    try:
+        low, high = check_count(low, "k"), check_count(high, "k")
+    except ConfigError:
+        raise ConfigError(f"k must be {count_range()} or a (low, high) pair of them, got {k!r}") from None
     if low > high:
         raise ConfigError(f"k range ({low}, {high}) is empty; give low <= high")
     return int(low), int(high)
 
 
 def _check_seed(value, what: str) -> int:
-    if isinstance(value, bool) or int(value) != value or value < 0:
-        raise ConfigError(f"{what} must be a non-negative integer, got {value!r}")
-    return int(value)
+    return check_seed_value(value, what)
 
 
 def _as_numpy(value) -> np.ndarray:
