@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 import pytest
 
-from geosparse.completion import complete, complete_with_uncertainty, register_backend
+from geosparse.completion import BACKENDS, complete, complete_with_uncertainty
 from geosparse.errors import BackendOutputError, InvalidImageError
 
 from .test_hostile_inputs import EVALUATE, cli, frame  # noqa: F401  (a fixture; registers hostile-planes)
@@ -47,7 +47,13 @@ class _Returns:
         }[self.kind]
 
 
-register_backend("returns")(_Returns)
+@pytest.fixture(autouse=True)
+def _returns_backend():
+    """The plug-in registered for this module's tests only (other tests list the backends)."""
+    BACKENDS.register("returns", _Returns)
+    yield
+    BACKENDS.unregister("returns")
+
 
 #: Each bad output and a phrase of its message.
 BAD_OUTPUTS = {
@@ -74,8 +80,8 @@ def _sparse(h=48, w=64):
 @pytest.mark.parametrize("kind", sorted(BAD_OUTPUTS))
 def test_the_library_refuses_each_bad_output_naming_the_backend(kind):
     rgb = np.zeros((48, 64, 3), np.uint8)
-    with pytest.raises(BackendOutputError, match=f"backend 'returns:kind={kind}' returned") as info:
-        complete_with_uncertainty(_Returns(kind), rgb, _sparse(), name=f"returns:kind={kind}")
+    with pytest.raises(BackendOutputError, match="backend 'returns' returned") as info:
+        complete_with_uncertainty(_Returns(kind), rgb, _sparse())
     assert BAD_OUTPUTS[kind] in str(info.value)
     with pytest.raises(BackendOutputError, match="backend 'returns' returned"):
         complete(rgb, _sparse(), backend=f"returns:kind={kind}")
@@ -111,10 +117,10 @@ def test_evaluate_records_failed_units_naming_the_backend_and_exits_non_zero(fra
     assert [r["status"] for r in records] == ["failed", "failed"]
     for record in records:
         assert record["stage"] == "complete" and record["backend"] == spec
-        assert record["error"].startswith(f"BackendOutputError: backend '{spec}' returned")
+        assert record["error"].startswith("BackendOutputError: backend 'returns' returned")
         assert "nonfinite" not in record["error"] and "mae" not in record
     summary = (frame / "run" / "summary.md").read_text()
-    assert "Failures (2 units)" in summary and f"backend '{spec}' returned" in summary
+    assert "Failures (2 units)" in summary and "backend 'returns' returned" in summary
     assert json.loads((frame / "run" / "run.json").read_text())["units"]["failed"] == 2
 
 

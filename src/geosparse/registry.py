@@ -123,6 +123,11 @@ class Registry:
 
         return decorate if factory is None else decorate(factory)
 
+    def unregister(self, name: str) -> None:
+        """Remove a member registered in this process (a test's or a notebook's own)."""
+        self._members.pop(name, None)
+        self._loaded.pop(name, None)
+
     def register_lazy(self, name: str, target: str, **meta) -> None:
         """Register ``target`` (``"module:attr"``) as ``name``, imported when first used."""
         self._lazy[name] = (target, self._meta(meta))

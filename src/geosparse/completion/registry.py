@@ -73,19 +73,16 @@ class Completion:
         return self.half_width_68 is not None
 
 
-def complete_with_uncertainty(
-    backend: CompletionBackend, rgb, sparse, intrinsics=None, *, name: str | None = None
-) -> Completion:
+def complete_with_uncertainty(backend: CompletionBackend, rgb, sparse, intrinsics=None) -> Completion:
     """``backend``'s :class:`Completion` of one frame: its own ``complete_with_uncertainty``
     where it has one, otherwise its ``complete`` with no uncertainty; checked by
     :func:`check_completion` (every backend's output, built-in or not, goes through it).
-    Messages name the backend by ``name`` (an evaluation's spec), default its own ``name``.
 
     Raises :class:`~geosparse.errors.BackendOutputError` for output that breaks the contract
     and :class:`~geosparse.errors.BackendError` (the backend's own error as its cause) for a
     backend that raised anything but a :class:`~geosparse.errors.GeosparseError`.
     """
-    name = name or str(getattr(backend, "name", type(backend).__name__))
+    name = getattr(backend, "name", type(backend).__name__)
     try:
         if hasattr(backend, "complete_with_uncertainty"):
             result = backend.complete_with_uncertainty(rgb, sparse, intrinsics)

@@ -84,9 +84,7 @@ def qualitative_panel(frame, k: int, samplers, backend_spec: str, seed: int, con
     show_depth(fig.add_subplot(grid[0, 2]), np.where(valid, frame.gt, 0), "GT depth [m]", vmin, vmax)
     errors = []
     for sampler, drawn in zip(samplers, draws, strict=True):
-        prediction = complete_with_uncertainty(
-            backend, frame.rgb, drawn.depth, frame.intrinsics, name=backend_spec
-        ).depth  # checked, like the records' completions
+        prediction = complete_with_uncertainty(backend, frame.rgb, drawn.depth, frame.intrinsics).depth
         error = np.where(valid, np.abs(prediction - frame.gt), np.nan)
         errors.append((sampler, drawn, prediction, error, depth_metrics(prediction, frame.gt, valid)["rmse"]))
     error_max = (

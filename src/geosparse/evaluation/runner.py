@@ -465,7 +465,7 @@ def _evaluate_frame(dataset, position, frame_id, units, config, backends) -> Ite
             try:
                 with time_limit(config.unit_timeout_s, _too_slow(backend, frame_id)):
                     completion = complete_with_uncertainty(
-                        backends[backend], frame.rgb, drawn.depth, frame.intrinsics, name=backend
+                        backends[backend], frame.rgb, drawn.depth, frame.intrinsics
                     )
                 t_complete = time.perf_counter() - start
                 metrics = measure_unit(frame, drawn, completion, config.exclude_sampled, config.sample_from)
