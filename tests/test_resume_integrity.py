@@ -160,3 +160,24 @@ def test_the_demo_owns_its_folder_and_evaluate_owns_its_protocol_folders(tmp_pat
     with outputs.commit() as staged:
         (staged[folder] / "x").write_text("")
     assert folder_owner(tmp_path / "demo") == ("demo", OWNER_FILE)
+
+
+def test_a_spec_that_spells_out_a_default_resumes_as_the_plain_name(frame, capsys):  # noqa: F811
+    out = frame / "samples"
+    argv = [a if a != "uniform" else "geometry" for a in SAMPLE]
+    assert cli(capsys, *argv, "--out", out)[0] == 0
+    spelled = [a if a != "geometry" else "geometry:beta=1,window=5" for a in argv]
+    code, printed, err = cli(capsys, *spelled, "--out", out)
+    assert code == 0 and "wrote 0 units now" in printed, err
+    other = [a if a != "geometry" else "geometry:beta=2" for a in argv]
+    refused(capsys, frame, *other, "--out", out, match="sampler: was 'geometry', now 'geometry:beta=2'")
+
+
+def test_resolved_specs_drop_exactly_the_defaults():
+    from geosparse.samplers import resolved_sampler_spec
+
+    assert resolved_sampler_spec("geometry: window=5, beta=1.0") == "geometry"
+    assert resolved_sampler_spec("geometry:beta=4,window=7") == "geometry:beta=4,window=7"
+    assert resolved_sampler_spec("poisson-disk:weight=uniform") == "poisson-disk"
+    assert resolved_sampler_spec("poisson-disk:weight=geometry") == "poisson-disk:weight=geometry"
+    assert resolved_sampler_spec("no-such-sampler:b=1,a=2") == "no-such-sampler:a=2,b=1"

@@ -365,6 +365,9 @@ class OptionSpec:
 
     owner: str
     options: Mapping[str, _Declared]
+    #: The declared default of each option that has one (a parameter's default, a dataclass
+    #: field's, or a TypedDict's ``__option_defaults__``).
+    defaults: Mapping[str, object] = dataclasses.field(default_factory=dict)
 
     @classmethod
     def of(cls, fn: Callable, owner: str, *, skip: int = 0) -> OptionSpec:
@@ -376,13 +379,28 @@ class OptionSpec:
         parameters = list(inspect.signature(fn).parameters.values())[skip:]
         hints = _type_hints(fn)
         annotations: dict[str, object] = {}
+        defaults: dict[str, object] = {}
         for parameter in parameters:
             hint = hints.get(parameter.name, object)
             if parameter.kind is inspect.Parameter.VAR_KEYWORD:
                 annotations.update(_unpacked(hint, owner, parameter.name))
+                defaults.update(_unpacked_defaults(hint))
             elif parameter.kind is not inspect.Parameter.VAR_POSITIONAL:
                 annotations[parameter.name] = hint
-        return cls(owner, {name: _Declared.of(annotation) for name, annotation in annotations.items()})
+                if parameter.default is not inspect.Parameter.empty:
+                    defaults[parameter.name] = parameter.default
+        declared = {name: _Declared.of(annotation) for name, annotation in annotations.items()}
+        return cls(owner, declared, {k: v for k, v in defaults.items() if k in declared})
+
+    def explicit(self, options: Mapping) -> dict:
+        """The checked ``options`` less those equal to their declared default: what makes a
+        spec differ from the plain name (``geometry:beta=1`` is ``geometry``)."""
+        checked = self.check(options)
+        return {
+            name: value
+            for name, value in checked.items()
+            if not (name in self.defaults and _same_value(value, self.defaults[name]))
+        }
 
     def check(self, options: Mapping) -> dict:
         """``options`` with every value checked and converted; ConfigError for an unknown name."""
@@ -392,6 +410,27 @@ class OptionSpec:
                 listing = f"options are {known}" if known else "it takes no options"
                 raise ConfigError(f"unknown option {name} for {self.owner}; {listing}")
         return {name: self.options[name].check(value, name, self.owner) for name, value in options.items()}
+
+
+def _same_value(value, default) -> bool:
+    """Whether an option's value is its default (``1`` and ``1.0`` are; ``True`` and ``1`` not)."""
+    if _is_number(value) and _is_number(default):
+        return float(value) == float(default)
+    try:
+        return type(value) is type(default) and bool(value == default)
+    except (TypeError, ValueError):  # an array compared element-wise, say
+        return False
+
+
+def _unpacked_defaults(hint) -> dict[str, object]:
+    declared = typing.get_args(hint)[0] if typing.get_origin(hint) is Unpack else None
+    if dataclasses.is_dataclass(declared):
+        return {
+            f.name: f.default
+            for f in dataclasses.fields(declared)
+            if f.init and f.default is not dataclasses.MISSING
+        }
+    return dict(getattr(declared, "__option_defaults__", {}))
 
 
 def _type_hints(fn: Callable) -> dict:

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .errors import GeosparseError, PluginError, UnknownNameError
-from .options import PLUGIN_PREFIX, OptionSpec, parse_spec
+from .options import PLUGIN_PREFIX, OptionSpec, format_spec, parse_spec
 from .plugins import describe_entry_point, entry_points, load_entry_point, load_target
 
 __all__ = ["Registry", "Member", "BUILT_IN"]
@@ -215,6 +215,13 @@ class Registry:
         :class:`UnknownNameError`, :class:`PluginError`) for what cannot be used."""
         name, spec_options = parse_spec(str(spec))
         return name, self.member(name).options.check({**spec_options, **options})
+
+    def canonical(self, spec: str) -> str:
+        """``spec`` in one spelling: its checked options that differ from their declared
+        defaults, sorted (``"geometry: window=5, beta=1"`` is ``"geometry"``)."""
+        name, spec_options = parse_spec(str(spec))
+        kept = self.member(name).options.explicit(spec_options)
+        return format_spec(name, {key: spec_options[key] for key in kept})  # as the user spelled them
 
     def build(self, spec: str, **options):
         """The member of ``spec`` called with its checked options: ``factory(**options)``."""

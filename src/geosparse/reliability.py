@@ -9,6 +9,7 @@ when asked for; by default none is used.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Annotated, TypedDict
 
 import numpy as np
@@ -35,6 +36,16 @@ ReliabilityOptions = TypedDict(
     {"beta": Beta, **field_annotations(NormalOptions), **field_annotations(ReliabilityTerms)},
     total=False,
 )
+#: What each option is when it is not given (:meth:`geosparse.options.OptionSpec.explicit`).
+ReliabilityOptions.__option_defaults__ = {
+    "beta": DEFAULT_BETA,
+    **{f.name: f.default for f in dataclasses.fields(NormalOptions) if f.default is not dataclasses.MISSING},
+    **{
+        f.name: f.default
+        for f in dataclasses.fields(ReliabilityTerms)
+        if f.default is not dataclasses.MISSING
+    },
+}
 
 
 def angle_score(normals: SurfaceNormals, beta: float = DEFAULT_BETA) -> np.ndarray:

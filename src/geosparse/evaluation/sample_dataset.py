@@ -49,7 +49,7 @@ from ..executors import FrameTask
 from ..io import atomic_write
 from ..limits import check_counts, check_seed_value
 from ..outputs import OutputSet
-from ..samplers import SparseSample, check_sampler_spec
+from ..samplers import SparseSample, check_sampler_spec, resolved_sampler_spec
 from .config import canonical_spec, check_grid
 from .records import sample_entry_problem
 from .resume import changed_settings, read_settings
@@ -405,7 +405,11 @@ def _check_compatible(config: SampleDatasetConfig, out: Path, has_entries: bool)
         return
     if not path.is_file():
         raise ConfigError(f"{out} has {LOG_FILE} but no {SETTINGS_FILE}; use another --out")
-    changed = changed_settings(read_settings(path), config.fixed_settings(), FIXED_SETTINGS)
+    stored, wanted = read_settings(path), config.fixed_settings()
+    for settings in (stored, wanted):  # geometry:beta=1 is geometry: the default spelt out
+        if isinstance(settings.get("sampler"), str):
+            settings["sampler"] = resolved_sampler_spec(settings["sampler"])
+    changed = changed_settings(stored, wanted, FIXED_SETTINGS)
     if changed:
         details = "; ".join(changed)
         raise ConfigError(

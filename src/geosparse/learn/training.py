@@ -53,6 +53,7 @@ from ..limits import (
 )
 from ..options import POSITIVE, Range, check_number
 from ..outputs import OutputSet, exclusive
+from ..samplers import resolved_sampler_spec
 from ..torch import FrameDataset
 from .checkpoint import read_checkpoint, save_checkpoint
 from .data import (
@@ -759,6 +760,9 @@ def _resume(path: Path, config: TrainConfig, model, optimizer, device) -> _State
     if train_state is None:
         raise ConfigError(f"{path} holds no training state; use another --out")
     stored, wanted = dict(train_state.get("settings", {})), config.settings()
+    for settings in (stored, wanted):  # geometry:beta=1 is geometry: the default spelt out
+        if isinstance(settings.get("samplers"), list):
+            settings["samplers"] = [resolved_sampler_spec(s) for s in settings["samplers"]]
     if isinstance(stored.get("model"), dict):  # a run from before a model setting existed has its default
         with contextlib.suppress(ConfigError, TypeError):
             stored["model"] = ModelConfig.from_dict(stored["model"]).to_dict()

@@ -22,6 +22,7 @@ from .registry import (
     check_sampler_spec,
     make_rng,
     register_sampler,
+    resolved_sampler_spec,
     sample,
 )
 from .spatial import RECOMMENDED_SAMPLER
@@ -34,6 +35,7 @@ __all__ = [
     "register_sampler",
     "available_samplers",
     "check_sampler_spec",
+    "resolved_sampler_spec",
     "make_rng",
     "RECOMMENDED_SAMPLER",
 ]

@@ -22,10 +22,11 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from ..errors import ConfigError, NotEnoughPixelsError, Remedy
+from ..errors import ConfigError, GeosparseError, NotEnoughPixelsError, Remedy
 from ..intrinsics import Intrinsics
 from ..limits import check_count
 from ..normals import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
+from ..options import format_spec, parse_spec
 from ..registry import Registry
 from ..validation import as_depth, as_rgb, check_intrinsics, check_same_size, check_seed
 
@@ -37,6 +38,7 @@ __all__ = [
     "register_sampler",
     "available_samplers",
     "check_sampler_spec",
+    "resolved_sampler_spec",
     "make_rng",
 ]
 
@@ -180,6 +182,17 @@ def check_sampler_spec(spec: str) -> tuple[str, dict]:
     unknown sampler and :class:`~geosparse.errors.ConfigError` for an unknown option or a value
     that does not fit."""
     return SAMPLERS.check(spec)
+
+
+def resolved_sampler_spec(spec: str) -> str:
+    """``spec`` without the options it sets to their defaults (``geometry:beta=1`` is
+    ``geometry``), the others sorted: what a resumed run compares. A spec that cannot be
+    checked (an unknown name) comes back in its plain sorted form."""
+    try:
+        return SAMPLERS.canonical(spec)
+    except GeosparseError:
+        name, options = parse_spec(str(spec))
+        return format_spec(name, options)
 
 
 def make_rng(seed=None, rng: np.random.Generator | None = None) -> np.random.Generator:
