@@ -41,6 +41,7 @@ import numpy as np
 
 from .completion import CompletionBackend, check_backend_spec, complete_with_uncertainty, get_backend
 from .errors import ConfigError
+from .limits import MAX_PROCESSES
 from .options import Range, format_spec
 from .reliability import ReliabilityOptions
 from .samplers import SampleRequest, register_sampler
@@ -205,7 +206,7 @@ def _active(
     spacing: Annotated[float, Range(0)] | None = None,
     checkpoint: str | None = None,
     device: Literal["cpu", "cuda"] | None = None,
-    threads: Annotated[int, Range(1)] | None = None,
+    threads: Annotated[int, Range(1, MAX_PROCESSES)] | None = None,
     **geometry_options: Unpack[ReliabilityOptions],
 ):
     """K pixels in R rounds: a coverage draw, then where the backend is least sure × reliability."""

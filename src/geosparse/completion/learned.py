@@ -17,6 +17,7 @@ from typing import Annotated, Literal, Unpack
 import numpy as np
 
 from ..errors import CheckpointError, ModelUnavailableError
+from ..limits import MAX_PROCESSES
 from ..options import Range, check_fields
 from .registry import Completion, check_inputs, register_backend
 
@@ -47,7 +48,7 @@ class LearnedOptions:
 
     checkpoint: str | Path | None = None
     device: Literal["cpu", "cuda"] = "cpu"
-    threads: Annotated[int, Range(1)] = 1
+    threads: Annotated[int, Range(1, MAX_PROCESSES)] = 1
     downscale: Annotated[int, Range(1)] | None = None
 
     def __post_init__(self):
