@@ -26,6 +26,9 @@ BLOCKS = {
     ("docs/torch.md", 0): "a training loop: ten epochs over 64 full-size frames with worker processes",
     ("docs/torch.md", 1): "a fragment: depth and intrinsics come from the block before",
     ("docs/distributed.md", 0): "needs a Ray cluster ('auto')",
+    ("README.md", 1): "a fragment: gs comes from the block before; it writes runs/quick-py",
+    ("docs/plugins.md", 0): "needs the example plugin installed and a folder of frames",
+    ("docs/plugins.md", 1): "a template around the reader's own network (mylab.nets)",
 }
 
 
