@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import os
 import secrets
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -71,10 +73,11 @@ ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'geos
 
 def test_a_local_ray_started_by_the_command_dies_with_its_killed_driver(tmp_path):
     mark = secrets.token_hex(8)
+    sessions_dir = Path(tempfile.mkdtemp(prefix="gs-ray-"))  # short: Ray's socket paths have a limit
     env = {
         **os.environ,
         "GEOSPARSE_TEST_MARK": mark,  # every descendant of the driver inherits it
-        "GEOSPARSE_RAY_TMPDIR": str(tmp_path / "ray"),
+        "GEOSPARSE_RAY_TMPDIR": str(sessions_dir),
         "PYTHONPATH": str(REPO / "src"),
         "OMP_NUM_THREADS": "1",
     }
@@ -129,7 +132,23 @@ def test_a_local_ray_started_by_the_command_dies_with_its_killed_driver(tmp_path
             driver.kill()
         for pid in _marked("GEOSPARSE_TEST_MARK", mark):
             os.kill(pid, signal.SIGKILL)
-    sessions = [
-        p for p in (tmp_path / "ray").iterdir() if p.name.startswith("session_") and not p.is_symlink()
-    ]
+    sessions = [p for p in sessions_dir.iterdir() if p.name.startswith("session_") and not p.is_symlink()]
+    shutil.rmtree(sessions_dir, ignore_errors=True)
     assert len(sessions) == 1, "the session folder is not in the stated place"
+
+
+def test_a_temp_folder_too_long_for_rays_sockets_is_refused_before_ray_starts(tmp_path, monkeypatch):
+    from geosparse.distributed import MAX_RAY_TEMP_DIR, RayExecutor, default_ray_temp_dir
+    from geosparse.errors import ExecutorError
+    from geosparse.evaluation import EvaluationConfig
+    from geosparse.evaluation.runner import EvaluationJob
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.delenv("GEOSPARSE_RAY_TMPDIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / ("x" * 80)))
+    assert len(str(default_ray_temp_dir())) <= MAX_RAY_TEMP_DIR  # the long cache is not used
+    config = EvaluationConfig(dataset="synthetic", ks=[5], samplers=["uniform"], backends=["nearest"])
+    with pytest.raises(ExecutorError, match="too long for Ray's socket paths"):
+        with RayExecutor(temp_dir=str(tmp_path / ("y" * 80))).start(EvaluationJob(config)):
+            pass
+    assert not ray.is_initialized()

@@ -20,7 +20,8 @@ A local Ray instance that the executor starts itself (no ``address``, no ``RAY_A
 no longer than the command: a watchdog process (:mod:`geosparse.ray_watchdog`) ends every
 process of that instance when the driver ends, normally or by SIGKILL. Its session folders go
 under ``temp_dir`` (default :func:`default_ray_temp_dir`: ``$GEOSPARSE_RAY_TMPDIR``, else
-``$XDG_CACHE_HOME/geosparse/ray``, else ``~/.cache/geosparse/ray``), not Ray's ``/tmp/ray``.
+``$XDG_CACHE_HOME/geosparse/ray`` or ``~/.cache/geosparse/ray``, else, where that path is too
+long for Ray's sockets, ``/tmp/geosparse-ray-<uid>``), not Ray's ``/tmp/ray``.
 
 Ray is imported here and nowhere else in geosparse: ``import geosparse`` and the local
 executor never load it. Its absence is reported as :class:`~geosparse.errors.ExecutorError`.
@@ -37,6 +38,7 @@ import secrets
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from collections import deque
@@ -189,6 +191,11 @@ class RayExecutor:
             temp_dir = Path(self.temp_dir) if self.temp_dir else default_ray_temp_dir()
             if not temp_dir.is_absolute():
                 raise ConfigError(f"the Ray temp_dir must be an absolute path, got {str(temp_dir)!r}")
+            if len(os.fsencode(temp_dir)) > MAX_RAY_TEMP_DIR:
+                raise ExecutorError(
+                    f"the Ray temp folder {temp_dir} is too long for Ray's socket paths (at most "
+                    f"{MAX_RAY_TEMP_DIR} bytes); set GEOSPARSE_RAY_TMPDIR (or temp_dir) to a shorter folder"
+                )
             temp_dir.mkdir(parents=True, exist_ok=True)
             options["_temp_dir"] = str(temp_dir)
         _check_reachable(self.address or os.environ.get("RAY_ADDRESS"))
@@ -224,14 +231,23 @@ class RayExecutor:
         return wanted
 
 
+#: The longest temp folder Ray's socket paths fit below: AF_UNIX allows 107 bytes, and Ray adds
+#: ``/session_YYYY-MM-DD_HH-MM-SS_UUUUUU_PID/sockets/plasma_store`` (about 63).
+MAX_RAY_TEMP_DIR = 107 - 64
+
+
 def default_ray_temp_dir() -> Path:
     """Where a Ray instance started by geosparse keeps its session folders:
-    ``$GEOSPARSE_RAY_TMPDIR``, else ``$XDG_CACHE_HOME/geosparse/ray``, else
-    ``~/.cache/geosparse/ray``."""
+    ``$GEOSPARSE_RAY_TMPDIR``, else ``$XDG_CACHE_HOME/geosparse/ray`` (``~/.cache/geosparse/ray``)
+    when its path is short enough for Ray's sockets (:data:`MAX_RAY_TEMP_DIR`), else
+    ``<system temp>/geosparse-ray-<uid>``."""
     if os.environ.get("GEOSPARSE_RAY_TMPDIR"):
         return Path(os.environ["GEOSPARSE_RAY_TMPDIR"]).expanduser().absolute()
     cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(cache).expanduser().absolute() / "geosparse" / "ray"
+    folder = Path(cache).expanduser().absolute() / "geosparse" / "ray"
+    if len(os.fsencode(folder)) <= MAX_RAY_TEMP_DIR:
+        return folder
+    return Path(tempfile.gettempdir()).absolute() / f"geosparse-ray-{os.getuid()}"
 
 
 class _Watchdog:
