@@ -81,7 +81,7 @@ def measure_frame(name: str, depth, intr, repeats: int) -> dict:
     import open3d as o3d
 
     import geosparse as gs
-    from geosparse.reliability import angle_score
+    from geosparse.geometry import angle_score
     from geosparse.samplers.draws import weighted_without_replacement
     from geosparse.validation import as_depth
 

@@ -74,13 +74,13 @@ def eigen_comparison(depth: torch.Tensor, intr, repeats: int, sync) -> tuple[flo
     """Seconds of the closed-form decomposition and of torch.linalg.eigh on one batch's windows."""
     table = torch_normals.intrinsics_batch(intr, depth)
     points = torch_normals.backproject(depth, table)
-    moments = torch_normals._window_moments(points, depth > 0, 2).flatten(1)
+    moments = torch_normals.window_moments(points, depth > 0, 2).flatten(1)
     moments = moments[:, moments[0] >= 5]
 
-    step = torch_normals._CPU_CHUNK if depth.device.type == "cpu" else moments.shape[1]
+    step = torch_normals.CPU_CHUNK if depth.device.type == "cpu" else moments.shape[1]
 
     def closed_form():  # chunked as estimate_normals runs it on this device
-        return [torch_normals._pca(part) for part in moments.split(step, dim=1)]
+        return [torch_normals.solve_moments(part) for part in moments.split(step, dim=1)]
 
     def eigh():
         n = moments[0]
@@ -88,7 +88,7 @@ def eigen_comparison(depth: torch.Tensor, intr, repeats: int, sync) -> tuple[flo
         second = moments[[4, 5, 6, 5, 7, 8, 6, 8, 9]].T.reshape(-1, 3, 3) / n[:, None, None]
         cov = second - mean.T[:, :, None] * mean.T[:, None, :]
         values, vectors = torch.linalg.eigh(cov)
-        ok = values[:, 1] > gs.normals.DEGENERACY_RATIO * values[:, 2]
+        ok = values[:, 1] > gs.geometry.DEGENERACY_RATIO * values[:, 2]
         return vectors[:, :, 0], values[:, 0] / values.sum(1), ok
 
     return time_best(closed_form, repeats, sync), time_best(eigh, repeats, sync)

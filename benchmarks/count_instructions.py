@@ -38,8 +38,8 @@ def stage_functions():
     import numpy as np
 
     import geosparse as gs
+    from geosparse.geometry import angle_score
     from geosparse.io import load_depth
-    from geosparse.reliability import angle_score
     from geosparse.samplers.draws import weighted_without_replacement
     from geosparse.scenes import generate_scene
     from geosparse.validation import as_depth

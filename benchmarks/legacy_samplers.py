@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from geosparse.errors import ConfigError, NotEnoughPixelsError
-from geosparse.reliability import ReliabilityOptions
+from geosparse.geometry import ReliabilityOptions
 from geosparse.samplers import register_sampler
 from geosparse.samplers.spatial import (
     MinDistance,

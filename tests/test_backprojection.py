@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import geosparse as gs
-from geosparse.backprojection import pixel_rays
 from geosparse.errors import InvalidDepthError
+from geosparse.geometry import pixel_rays
 
 
 def test_tiny_frame_by_hand():

@@ -14,7 +14,7 @@ import geosparse as gs
 from geosparse.cli import main
 from geosparse.cli.evaluate import split_specs
 from geosparse.errors import ConfigError, NotEnoughPixelsError
-from geosparse.reliability import reliability
+from geosparse.geometry import reliability
 from geosparse.samplers import check_sampler_spec
 from geosparse.samplers.lidar_scan import LidarRig, scan
 

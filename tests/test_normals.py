@@ -10,7 +10,7 @@ from scipy import ndimage
 
 import geosparse as gs
 from geosparse.errors import ConfigError, InvalidDepthError
-from geosparse.normals import DEGENERACY_RATIO
+from geosparse.geometry import DEGENERACY_RATIO
 
 from .conftest import render_box_corner, render_plane, render_sphere, small_intrinsics
 
@@ -243,24 +243,24 @@ def test_smallest_eigenvalue_of_special_and_rotated_matrices(eigenvalues):
     # repeated and zero eigenvalues are where the cubic's solvers need their guards: the
     # kernel's float32 Halley steps with a float64 Newton polish (the trigonometric root
     # where they have not converged), and the trigonometric root alone
-    from geosparse.normals import (
-        _ROOT_STEPS,
-        _ROOT_TOLERANCE,
-        _halley_step,
-        _newton_polish,
-        _trigonometric_root,
+    from geosparse.geometry.pca import (
+        ROOT_STEPS,
+        ROOT_TOLERANCE,
+        halley_step,
+        newton_polish,
+        trigonometric_root,
     )
 
     def iterated_root(c2, det):
         lam, step = np.float32(0.0), np.float32(0.0)
-        for _ in range(_ROOT_STEPS):
-            step = _halley_step(lam, np.float32(c2), np.float32(det))
+        for _ in range(ROOT_STEPS):
+            step = halley_step(lam, np.float32(c2), np.float32(det))
             lam = np.float32(lam - step)
         if not det > 0.0:
             return 0.0
-        if -step > _ROOT_TOLERANCE:
-            return _trigonometric_root(c2, det)
-        return _newton_polish(np.float64(lam), c2, det)
+        if -step > ROOT_TOLERANCE:
+            return trigonometric_root(c2, det)
+        return newton_polish(np.float64(lam), c2, det)
 
     q, _ = np.linalg.qr(np.random.default_rng(1).standard_normal((3, 3)))
     for rotation in (np.eye(3), q):
@@ -269,7 +269,7 @@ def test_smallest_eigenvalue_of_special_and_rotated_matrices(eigenvalues):
         _, c2, det = invariants_of(c / scale)
         if eigenvalues[0] == 0.0 and rotation is not q:
             det = 0.0  # exactly singular, as a rank-2 neighbourhood gives
-        for root in (iterated_root(c2, det), _trigonometric_root(c2, det)):
+        for root in (iterated_root(c2, det), trigonometric_root(c2, det)):
             assert np.isfinite(root) and abs(root * scale - eigenvalues[0]) < 1e-7 * max(eigenvalues)
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import geosparse as gs
-from geosparse import normals as kernels
-from geosparse.backprojection import pixel_rays
-from geosparse.reliability import angle_score
+from geosparse.geometry import angle_score, pixel_rays
+from geosparse.geometry.pca import reference_point
+from geosparse.geometry.window import window_band, window_bands
 
 from .conftest import small_intrinsics
 from .test_normals import angle_between, random_depth, reference_normals
@@ -95,7 +95,18 @@ def _window_inputs(depth, intr):
     xn, yn = pixel_rays(*depth.shape, intr)
     xn = xn.ravel().astype(np.float32)
     yn = yn.ravel().astype(np.float32)
-    return depth, xn, yn, kernels._reference_point(depth, xn, yn)
+    return depth, xn, yn, reference_point(depth, xn, yn)
+
+
+def _outputs(height, width):
+    """points, normals, curvature, valid, cosine: the arrays the band kernels write."""
+    return (
+        np.zeros((height, width, 3), np.float32),
+        np.zeros((height, width, 3), np.float32),
+        np.zeros((height, width), np.float32),
+        np.zeros((height, width), np.bool_),
+        np.zeros((height, width), np.float32),
+    )
 
 
 @pytest.mark.parametrize("edges", [[0, 80], [0, 1, 40, 80], [0, 30, 33, 79, 80]])
@@ -104,11 +115,11 @@ def test_row_bands_agree_with_one_pass(edges):
     (bands of one row and bands thinner than the window included)."""
     intr = small_intrinsics(45, 80, f=50.0)
     depth, xn, yn, ref = _window_inputs(random_depth(np.random.default_rng(11), 80, 45, 0.2), intr)
-    whole = kernels._allocate(80, 45)
-    kernels._window_band(depth, xn, yn, 2, 5, ref, 0, 80, *whole)
+    whole = _outputs(80, 45)
+    window_band(depth, xn, yn, 2, 5, ref, 0, 80, *whole)
     bands = np.array([[a, b] for a, b in zip(edges[:-1], edges[1:])], dtype=np.int64)
-    banded = kernels._allocate(80, 45)
-    kernels._window_bands(depth, xn, yn, 2, 5, ref, bands, *banded)
+    banded = _outputs(80, 45)
+    window_bands(depth, xn, yn, 2, 5, ref, bands, *banded)
     points, normals, curvature, valid, cosine = banded
     np.testing.assert_array_equal(points, whole[0])
     np.testing.assert_array_equal(valid, whole[3])

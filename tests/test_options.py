@@ -11,7 +11,7 @@ import pytest
 import geosparse as gs
 from geosparse.completion import get_backend
 from geosparse.errors import ConfigError
-from geosparse.normals import NormalOptions
+from geosparse.geometry import NormalOptions
 from geosparse.options import (
     ODD,
     POSITIVE,

@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 import geosparse as gs
 from geosparse.errors import NotEnoughPixelsError
-from geosparse.normals_at import cosine_of_pixel, pixel_scratch, view_cosine_at, window_geometry
-from geosparse.reliability import DEFAULT_BETA
+from geosparse.geometry import DEFAULT_BETA
+from geosparse.geometry.normals_at import cosine_of_pixel, pixel_scratch, view_cosine_at, window_geometry
 from geosparse.samplers.spatial import (
     _throw_darts,
     cell_of,

@@ -7,8 +7,7 @@ import pytest
 
 import geosparse as gs
 from geosparse.errors import ConfigError
-from geosparse.normals import DEFAULT_NORMALS, SurfaceNormals
-from geosparse.reliability import angle_score
+from geosparse.geometry import DEFAULT_NORMALS, SurfaceNormals, angle_score
 
 from .conftest import rays, render_plane, small_intrinsics
 

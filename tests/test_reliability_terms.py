@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from geosparse import ConfigError, Intrinsics, ShapeMismatchError, estimate_normals, reliability, sample
-from geosparse.reliability import DEFAULT_BETA, angle_score
-from geosparse.reliability_terms import (
+from geosparse.geometry import DEFAULT_BETA, angle_score
+from geosparse.geometry.reliability_terms import (
     ReliabilityTerms,
     SemanticTable,
     curvature_factor,

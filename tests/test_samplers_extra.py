@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from geosparse import ConfigError, Intrinsics, NotEnoughPixelsError, estimate_normals, sample
 from geosparse.evaluation.metrics import coverage_distance
-from geosparse.reliability import angle_score
+from geosparse.geometry import angle_score
 from geosparse.samplers.baselines import grey_gradient_magnitude, mixture_weights
 from geosparse.samplers.spatial import (
     allocate_quotas,

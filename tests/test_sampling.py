@@ -10,7 +10,7 @@ from scipy import stats
 
 import geosparse as gs
 from geosparse.errors import ConfigError, InvalidDepthError, NotEnoughPixelsError, UnknownNameError
-from geosparse.reliability import DEFAULT_BETA
+from geosparse.geometry import DEFAULT_BETA
 from geosparse.samplers.draws import weighted_order, weighted_without_replacement
 
 from . import reference_samplers

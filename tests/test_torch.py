@@ -21,8 +21,8 @@ from geosparse.errors import (
     ShapeMismatchError,
     UnknownNameError,
 )
+from geosparse.geometry import DEGENERACY_RATIO
 from geosparse.io import load_depth
-from geosparse.normals import DEGENERACY_RATIO
 
 torch = pytest.importorskip("torch")
 gt = pytest.importorskip("geosparse.torch")

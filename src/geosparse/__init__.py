@@ -9,7 +9,7 @@ they are first used, so ``import geosparse`` does not load the evaluation harnes
 import importlib
 
 from . import active  # noqa: F401  (registers the active sampler, which uses the backends)
-from .backprojection import backproject
+from . import reliability as _reliability_alias  # noqa: F401  (before the function takes its name)
 from .errors import (
     BackendOutputError,
     CheckpointError,
@@ -25,18 +25,22 @@ from .errors import (
     ShapeMismatchError,
     UnknownNameError,
 )
+from .geometry import SurfaceNormals, backproject, estimate_normals, reliability
 from .intrinsics import PRESETS, Intrinsics
-from .normals import SurfaceNormals, estimate_normals
-from .reliability import reliability
 from .samplers import SparseSample, available_samplers, register_sampler, sample
 
 __version__ = "0.1.0"
 
 #: Names of this namespace imported on first use (PEP 562), with the module that holds each.
 _LAZY = {"evaluate": ("geosparse.evaluation.front", "evaluate"), "metrics": ("geosparse.metrics", None)}
+#: The modules that moved into :mod:`geosparse.geometry`: ``geosparse.normals`` and the like
+#: still resolve (to modules that re-export the moved ones with a DeprecationWarning).
+_MOVED_MODULES = ("backprojection", "normals", "normals_at", "reliability_terms")
 
 
 def __getattr__(name: str):
+    if name in _MOVED_MODULES:
+        return importlib.import_module(f"{__name__}.{name}")
     if name not in _LAZY:
         raise AttributeError(f"module 'geosparse' has no attribute {name!r}")
     module, attribute = _LAZY[name]

@@ -41,9 +41,9 @@ import numpy as np
 
 from .completion import CompletionBackend, check_backend_spec, complete_with_uncertainty, get_backend
 from .errors import ConfigError
+from .geometry import ReliabilityOptions
 from .limits import MAX_PROCESSES
 from .options import Range, format_spec
-from .reliability import ReliabilityOptions
 from .samplers import SampleRequest, register_sampler
 from .samplers.paper import geometry_weights
 from .samplers.spatial import poisson_disk_indices, poisson_disk_radius_bound

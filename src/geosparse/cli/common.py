@@ -7,12 +7,11 @@ import argparse
 import numpy as np
 
 from ..errors import ConfigError, InvalidDepthError
+from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS
 from ..intrinsics import Intrinsics
 from ..io import DEPTH_RANGES, PNG_DEFAULT_SCALE, depth_range, load_depth, load_rgb, takes_scale
 from ..limits import MAX_COUNT, MAX_SEED, check_count, check_minutes, check_seed_value
-from ..normals import DEFAULT_NORMALS
 from ..outputs import OutputSet
-from ..reliability import DEFAULT_BETA
 from ..validation import as_rgb
 
 __all__ = [

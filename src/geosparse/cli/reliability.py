@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
+from ..geometry import DEFAULT_BETA, reliability
 from ..io import load_labels
 from ..options import parse_spec
-from ..reliability import DEFAULT_BETA, reliability
 from ..viz import save_reliability_png
 from .common import (
     PNG,

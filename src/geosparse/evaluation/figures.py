@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ..completion import complete_with_uncertainty, get_backend
+from ..geometry import angle_score
 from ..options import parse_spec
-from ..reliability import angle_score
 from ..viz import new_figure, save_figure, show_depth, show_error, show_reliability, show_samples
 from .metrics import depth_metrics, evaluation_mask
 from .units import draw_unit_sample, prepare_frame

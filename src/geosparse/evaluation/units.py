@@ -13,7 +13,7 @@ import zlib
 import numpy as np
 
 from ..datasets import Frame
-from ..normals import SurfaceNormals, estimate_normals
+from ..geometry import SurfaceNormals, estimate_normals
 from ..samplers import SparseSample, sample
 from .config import EvaluationConfig, canonical_spec
 

@@ -21,8 +21,8 @@ from typing import Annotated, Unpack
 import numpy as np
 
 from ..errors import ConfigError, NotEnoughPixelsError
+from ..geometry import ReliabilityOptions
 from ..options import Range, check_value
-from ..reliability import ReliabilityOptions
 from .draws import weighted_without_replacement
 from .paper import geometry_weights
 from .registry import SampleRequest, register_sampler

@@ -29,8 +29,8 @@ from typing import Annotated, Literal, Unpack
 import numpy as np
 
 from ..errors import ConfigError, NotEnoughPixelsError, Remedy
+from ..geometry import ReliabilityOptions
 from ..options import POSITIVE, Range
-from ..reliability import ReliabilityOptions
 from .draws import uniform_without_replacement
 from .lidar_scan import LidarRig, scan
 from .paper import geometry_weights

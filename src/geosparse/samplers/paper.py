@@ -3,7 +3,7 @@
 - ``uniform``: K distinct valid pixels, every K-subset equally likely (Marigold-DC's protocol).
 - ``geometry``: K distinct pixels by successive draws without replacement ∝ the reliability
   ``cos^β θ`` (times the optional terms, none by default), with the options of
-  :data:`~geosparse.reliability.ReliabilityOptions`. With the default kind of reliability
+  :data:`~geosparse.geometry.reliability.ReliabilityOptions`. With the default kind of reliability
   the draws are made by rejection from uniform proposals (:mod:`.proposals`), which computes
   normals only at the proposed pixels; the sample's ``weights`` map is then computed when it
   is first asked for.
@@ -20,8 +20,7 @@ from typing import Unpack
 
 import numpy as np
 
-from ..normals import NormalOptions
-from ..reliability import ReliabilityOptions, reliability
+from ..geometry import NormalOptions, ReliabilityOptions, reliability
 from .draws import uniform_without_replacement, weighted_without_replacement
 from .proposals import proposal_draws, window_options
 from .registry import SampleRequest, register_sampler
@@ -33,7 +32,7 @@ _NEIGHBOURHOOD = tuple(f.name for f in fields(NormalOptions))
 
 def geometry_weights(request: SampleRequest, **options: Unpack[ReliabilityOptions]) -> np.ndarray:
     """(H, W) float32 reliability of the request's pixels: cos^β θ, times the optional terms of
-    :func:`~geosparse.reliability.reliability` (the semantic term uses ``request.labels``)."""
+    :func:`~geosparse.geometry.reliability.reliability` (the semantic term uses ``request.labels``)."""
     neighbourhood = NormalOptions(**{name: options.pop(name) for name in _NEIGHBOURHOOD if name in options})
     return reliability(request.surface_normals(neighbourhood), labels=request.labels, **options)
 

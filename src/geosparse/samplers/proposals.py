@@ -6,7 +6,7 @@ any other pixel i is accepted with probability w_i (a uniform below w_i). Each a
 is then i with probability ∝ w_i among those not yet drawn — the successive-draw law of
 docs/method.md, The sampler, exactly, whatever the acceptance rate. A draw of K = 500 from a VGA frame
 needs about K / (mean reliability) proposals, a thousand or two, and only they get a normal
-(:mod:`geosparse.normals_at`): a fraction of a millisecond instead of the normal map of the
+(:mod:`geosparse.geometry.normals_at`): a fraction of a millisecond instead of the normal map of the
 whole image.
 
 Proposals come in batches (their uniforms first, then the acceptance uniforms, all from the
@@ -25,9 +25,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..normals import DEFAULT_NORMALS, NormalOptions
-from ..normals_at import cosines_at, window_geometry
-from ..reliability import DEFAULT_BETA
+from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS, NormalOptions
+from ..geometry.normals_at import cosines_at, window_geometry
 from . import urn
 
 __all__ = [

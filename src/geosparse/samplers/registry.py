@@ -23,9 +23,9 @@ from typing import Literal, get_args
 import numpy as np
 
 from ..errors import ConfigError, GeosparseError, NotEnoughPixelsError, Remedy
+from ..geometry import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
 from ..intrinsics import Intrinsics
 from ..limits import check_count
-from ..normals import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
 from ..options import format_spec, parse_spec
 from ..registry import Registry
 from ..validation import as_depth, as_rgb, check_intrinsics, check_same_size, check_seed

@@ -29,7 +29,7 @@
   is scored only when it is drawn (:func:`poisson_disk_by_proposal`).
 
 With ``weight=geometry`` both take the options of
-:data:`~geosparse.reliability.ReliabilityOptions` (β, neighbourhood, optional terms).
+:data:`~geosparse.geometry.reliability.ReliabilityOptions` (β, neighbourhood, optional terms).
 """
 
 from __future__ import annotations
@@ -42,9 +42,9 @@ import numba
 import numpy as np
 
 from ..errors import ConfigError, NotEnoughPixelsError, Remedy
-from ..normals_at import cosine_of_pixel, pixel_scratch, window_geometry
+from ..geometry import ReliabilityOptions
+from ..geometry.normals_at import cosine_of_pixel, pixel_scratch, window_geometry
 from ..options import Range, check_value
-from ..reliability import ReliabilityOptions
 from . import urn
 from .paper import geometry_weights
 from .proposals import CELL_PATIENCE, PROPOSAL_BUDGET, count_positive, draw_in_cells, window_options
@@ -412,7 +412,7 @@ def _reopen(state, weights, nearest, r2) -> tuple[int, int]:
 
 @numba.njit(cache=True)
 def _score_of(frame, beta, i, scratch):
-    """cos^β θ of flat pixel ``i`` of the frame (:func:`~geosparse.normals_at.window_geometry`)."""
+    """cos^β θ of flat pixel ``i`` of the frame (:func:`~geosparse.geometry.normals_at.window_geometry`)."""
     depth, xn, yn, half, min_points, ref = frame
     return cosine_of_pixel(depth, xn, yn, half, min_points, ref, i, scratch) ** np.float32(beta)
 
@@ -445,7 +445,7 @@ def _relaxed_dart_throwing(
 
     The weights are known where ``score`` ≥ 0 (then ``envelope`` holds them: pass the weights
     as both); elsewhere ``envelope`` is an upper bound and a drawn pixel is scored by
-    ``frame`` (:func:`~geosparse.normals_at.window_geometry`) and ``beta``, and kept by
+    ``frame`` (:func:`~geosparse.geometry.normals_at.window_geometry`) and ``beta``, and kept by
     rejection (:func:`_kept`). A round ends when no pixel of positive weight is open, as with
     the weights themselves; a reopening that let in only pixels of weight 0 accepts nothing and
     is treated as the reopening that lets in none (a jump to the largest distance below)."""

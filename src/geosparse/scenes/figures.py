@@ -12,8 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.patches import Patch
 
-from ..normals import DEFAULT_NORMALS
-from ..reliability import DEFAULT_BETA, reliability
+from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS, reliability
 from ..viz import new_figure, save_figure, show_depth, show_error, show_reliability
 from .render import Scene
 from .surfaces import MATERIAL_NAMES

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from ..backprojection import pixel_rays
 from ..errors import ConfigError
+from ..geometry import pixel_rays
 from ..intrinsics import Intrinsics
 from .raycast import Hits, cast_rays, hits_by_primitive
 from .surfaces import GLASS, METAL

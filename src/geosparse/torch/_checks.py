@@ -7,8 +7,8 @@ from collections.abc import Sequence
 import torch
 
 from ..errors import IntrinsicsError, InvalidDepthError, ShapeMismatchError
+from ..geometry import NormalOptions, check_window_fits
 from ..intrinsics import Intrinsics
-from ..normals import NormalOptions, check_window_fits
 
 __all__ = ["as_depth_batch", "intrinsics_batch"]
 

@@ -25,15 +25,16 @@ from dataclasses import dataclass
 
 import torch
 
-from ..normals import DEFAULT_NORMALS, DEGENERACY_RATIO
+from ..geometry import DEFAULT_NORMALS
+from ..geometry.pca import DEGENERACY_RATIO, ROOT_STEPS, ROOT_TOLERANCE
 from ._checks import as_depth_batch, check_window, intrinsics_batch
 
-__all__ = ["BatchNormals", "estimate_normals", "backproject"]
+__all__ = ["BatchNormals", "estimate_normals", "backproject", "window_moments", "solve_moments", "CPU_CHUNK"]
 
 _COMPUTE = torch.float64
 #: pixels per eigen-decomposition step on CPU: its ~100 temporaries stay in cache, and each
 #: operation is small enough to run on one thread (thread wake-ups cost more than they save)
-_CPU_CHUNK = 2048
+CPU_CHUNK = 2048
 
 
 @dataclass(frozen=True)
@@ -118,7 +119,7 @@ def estimate_normals(
 def _normals_of(points: torch.Tensor, valid_depth: torch.Tensor, half: int, min_points: int):
     """Normals (B, 3, H, W), curvature (B, H, W) and validity (B, H, W) of a sub-batch."""
     batch, _, height, width = points.shape
-    moments = _window_moments(points, valid_depth, half).flatten(1)
+    moments = window_moments(points, valid_depth, half).flatten(1)
     # only pixels with depth and enough neighbours need the eigen-decomposition
     candidates = (valid_depth.flatten() & (moments[0] >= min_points)).nonzero()[:, 0]
     size = batch * height * width
@@ -128,10 +129,10 @@ def _normals_of(points: torch.Tensor, valid_depth: torch.Tensor, half: int, min_
     found_normals = torch.empty(3, count, dtype=torch.float32, device=points.device)
     found_curvature = torch.empty(count, dtype=torch.float32, device=points.device)
     found_valid = torch.empty(count, dtype=torch.bool, device=points.device)
-    step = _CPU_CHUNK if points.device.type == "cpu" else max(count, 1)
+    step = CPU_CHUNK if points.device.type == "cpu" else max(count, 1)
     for start in range(0, count, step):
         part = slice(start, start + step)
-        normal, kappa, ok = _pca(selected[:, part])
+        normal, kappa, ok = solve_moments(selected[:, part])
         # orientation: the normal faces the camera, nᵀp < 0
         facing = (normal * selected_points[:, part]).sum(dim=0) > 0
         normal = torch.where(facing, -normal, normal)
@@ -151,7 +152,7 @@ def _normals_of(points: torch.Tensor, valid_depth: torch.Tensor, half: int, min_
     )
 
 
-def _window_moments(points: torch.Tensor, valid: torch.Tensor, half: int) -> torch.Tensor:
+def window_moments(points: torch.Tensor, valid: torch.Tensor, half: int) -> torch.Tensor:
     """(10, B, H, W) float64 window sums of count, Σq and Σqqᵀ (xx, xy, xz, yy, yz, zz).
 
     q are the points relative to each image's mean valid point, which keeps the running
@@ -181,31 +182,33 @@ def _box_sum(values: torch.Tensor, half: int, dim: int) -> torch.Tensor:
     return padded.narrow(dim, 2 * half + 1, n) - padded.narrow(dim, 0, n)
 
 
-def _pca(moments: torch.Tensor):
-    """Normal (3, M), curvature (M,) and validity (M,) from (10, M) window moments.
+def solve_moments(moments: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Normal (3, M), curvature (M,) and validity (M,) from (10, M) float64 window moments
+    (count, Σx, Σy, Σz, Σxx, Σxy, Σxz, Σyy, Σyz, Σzz); the normal is not yet oriented.
 
-    The NumPy kernel's eigen-decomposition, vectorised: λ1 is the smallest root of the
-    characteristic polynomial λ³ − tr·λ² + c2·λ − det by five Halley steps from 0 (the
-    trigonometric formula where the last step was not yet small), λ2 and λ3 solve the
-    remaining quadratic, and the eigenvector of λ1 is the largest cross product of two rows
-    of C − λ1·I.
+    The formulas of :mod:`geosparse.geometry.pca`, vectorised: the covariance n²·C = n·Σppᵀ −
+    Σp·Σpᵀ divided by its trace (:func:`~geosparse.geometry.pca.normalised_covariance`), λ1 the
+    smallest root of λ³ − λ² + c2·λ − det by ROOT_STEPS Halley steps from 0 (in float64; the
+    trigonometric root where the last step was not yet small), a plane unless
+    λ2 ≤ DEGENERACY_RATIO·λ3 (tested on the invariants as
+    :func:`~geosparse.geometry.pca.oriented_normal` does), and the eigenvector of λ1 the largest
+    cross product of two rows of C − λ1·I (the first of the largest).
     """
-    inv = 1.0 / moments[0]
-    mx, my, mz = (moments[i] * inv for i in (1, 2, 3))
-    a00 = moments[4] * inv - mx * mx
-    a01 = moments[5] * inv - mx * my
-    a02 = moments[6] * inv - mx * mz
-    a11 = moments[7] * inv - my * my
-    a12 = moments[8] * inv - my * mz
-    a22 = moments[9] * inv - mz * mz
-    trace = a00 + a11 + a22
+    n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz = moments
+    m00, m01, m02 = n * sxx - sx * sx, n * sxy - sx * sy, n * sxz - sx * sz
+    m11, m12, m22 = n * syy - sy * sy, n * syz - sy * sz, n * szz - sz * sz
+    trace = m00 + m11 + m22
+    spread = trace > 0
+    inv = torch.where(spread, 1.0 / torch.where(spread, trace, 1.0), 0.0)
+    a00, a01, a02, a11, a12, a22 = (m * inv for m in (m00, m01, m02, m11, m12, m22))
     c2 = a00 * a11 - a01 * a01 + a00 * a22 - a02 * a02 + a11 * a22 - a12 * a12
     det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
 
-    lam1 = _smallest_root(trace, c2, det)
-    rest = trace - lam1
+    lam1 = _smallest_root(torch.ones_like(c2), c2, det)
+    rest = 1.0 - lam1
     prod = c2 - lam1 * rest
-    lam3 = 0.5 * (rest + torch.sqrt((rest * rest - 4.0 * prod).clamp(min=0.0)))
+    ratio = DEGENERACY_RATIO
+    planar = prod * ((1.0 + ratio) * (1.0 + ratio)) > ratio * rest * rest
 
     r00, r11, r22 = a00 - lam1, a11 - lam1, a22 - lam1
     # cross products of rows (0, 1), (0, 2), (1, 2) of C − λ1·I
@@ -213,31 +216,22 @@ def _pca(moments: torch.Tensor):
     c1 = (a01 * r22 - a02 * a12, a02 * a02 - r00 * r22, r00 * a12 - a01 * a02)
     c2_ = (r11 * r22 - a12 * a12, a12 * a02 - a01 * r22, a01 * a12 - r11 * a02)
     d0, d1, d2 = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2] for c in (c0, c1, c2_))
-    # the NumPy kernel's choice: the first of the largest
     take0 = (d0 >= d1) & (d0 >= d2)
     take1 = ~take0 & (d1 >= d2)
     d = torch.where(take0, d0, torch.where(take1, d1, d2))
     vector = torch.stack(
         [torch.where(take0, x0, torch.where(take1, x1, x2)) for x0, x1, x2 in zip(c0, c1, c2_, strict=True)]
     )
-    # written as ~(λ2 ≤ r·λ3) so that NaN passes as in the kernel's `if` chain
-    ok = (trace > 0) & ~(rest - lam3 <= DEGENERACY_RATIO * lam3) & (d > 0)
+    ok = spread & planar & (d > 0)
     normal = vector * torch.rsqrt(torch.where(ok, d, 1.0))
-    curvature = lam1 / torch.where(ok, trace, 1.0)
-    return normal, curvature, ok
-
-
-#: The NumPy kernel's Halley iteration: a fixed number of steps, and the step size (relative
-#: to the trace) below which the root counts as converged.
-_ROOT_STEPS = 5
-_ROOT_TOLERANCE = 1e-6
+    return normal, lam1, ok
 
 
 def _smallest_root(trace: torch.Tensor, c2: torch.Tensor, det: torch.Tensor) -> torch.Tensor:
     """λ1 ≥ 0 of positive semi-definite 3×3 matrices from their invariants; 0 where det ≤ 0."""
     lam = torch.zeros_like(trace)
     step = torch.zeros_like(trace)
-    for _ in range(_ROOT_STEPS):
+    for _ in range(ROOT_STEPS):
         f = ((lam - trace) * lam + c2) * lam - det
         df = (3.0 * lam - 2.0 * trace) * lam + c2
         denominator = 2.0 * df * df - f * (6.0 * lam - 2.0 * trace)
@@ -245,7 +239,7 @@ def _smallest_root(trace: torch.Tensor, c2: torch.Tensor, det: torch.Tensor) -> 
         step = torch.where(usable, 2.0 * f * df / torch.where(usable, denominator, 1.0), 0.0)
         lam = lam - step
     positive = det > 0
-    unconverged = positive & (-step > _ROOT_TOLERANCE * trace)
+    unconverged = positive & (-step > ROOT_TOLERANCE * trace)
     lam = torch.where(unconverged, _smallest_root_trigonometric(trace, c2, det), lam)
     return torch.where(positive, lam, 0.0)
 

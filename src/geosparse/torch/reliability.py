@@ -5,9 +5,8 @@ from __future__ import annotations
 import torch
 
 from ..errors import ConfigError
-from ..normals import DEFAULT_NORMALS
+from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS, Beta
 from ..options import check_value
-from ..reliability import DEFAULT_BETA, Beta
 from .normals import BatchNormals, estimate_normals
 
 __all__ = ["reliability", "angle_score"]

@@ -15,10 +15,9 @@ from dataclasses import dataclass
 import torch
 
 from ..errors import ConfigError, NotEnoughPixelsError, UnknownNameError
+from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS
 from ..limits import check_count
-from ..normals import DEFAULT_NORMALS
 from ..options import check_value, parse_spec
-from ..reliability import DEFAULT_BETA
 from ..samplers.spatial import MinDistance
 from ._checks import as_depth_batch
 from .normals import estimate_normals

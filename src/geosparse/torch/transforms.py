@@ -20,10 +20,10 @@ import numpy as np
 import torch
 
 from ..errors import ConfigError, ShapeMismatchError, UnknownNameError
+from ..geometry import reliability
 from ..intrinsics import Intrinsics
 from ..limits import check_count, check_seed_value, count_range
 from ..options import parse_spec
-from ..reliability import reliability
 from ..samplers import available_samplers, sample
 from ._workers import check_numba_in_worker
 
