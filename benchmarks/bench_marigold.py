@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from geosparse.completion.marigold import MarigoldDCBackend, MarigoldDCConfig
-from geosparse.completion.marigold_toy import toy_pipeline
+from geosparse.testing import toy_pipeline
 
 
 def _frame(width: int, height: int, k: int, seed: int = 0):

@@ -1,5 +1,4 @@
-"""Time per VGA frame of every registered sampler, against its old implementation, uniform and
-geometry in the same run.
+"""Time per VGA frame of every registered sampler, against uniform and geometry in the same run.
 
 Uses the real frames of ``../shared/data/rgbd`` (docs/method.md, Data), at one numba thread by default
 (the samplers' kernels are serial; the normals are not). For every sampler it prints the
@@ -8,12 +7,12 @@ median and the minimum over ``--repeats`` runs of
 - the sampler with the frame's normals given (``normals=``), and
 - the sampler end to end (normals estimated inside, as ``geosparse sample`` does),
 
-the ratios of the median to ``uniform`` and to ``geometry``, and for the samplers rewritten on
-the weighted urn the ratio old / new against their implementations before it
-(``legacy_samplers.py``: ``stratified-old``, ``poisson-disk-old``, and the key-per-pixel
-weighted draw). Also each sampler's coverage distance (mean pixel distance from a valid pixel
-to the nearest sample) and the smallest distance between two samples, and the load average
-before and after: the machine is shared, so medians move with the load and minima less.
+the ratios of the median to ``uniform`` and to ``geometry``, and the weighted draw alone. (The
+comparison with the implementations before the weighted urn, ``legacy_samplers.py``, was
+removed with them; docs/speed.md keeps its numbers.) Also each sampler's coverage distance
+(mean pixel distance from a valid pixel to the nearest sample) and the smallest distance between
+two samples, and the load average before and after: the machine is shared, so medians move
+with the load and minima less.
 
     python benchmarks/bench_samplers_extra.py [--data DIR] [--repeats 30] [--k 100 500] [--threads 1]
 """
@@ -26,7 +25,6 @@ import statistics
 import time
 from pathlib import Path
 
-import legacy_samplers
 import numba
 import numpy as np
 from scipy.spatial import cKDTree
@@ -54,14 +52,6 @@ SAMPLERS = [
     "mixture:lam=0.5",
     "geometry:curvature=2,distance=kinect,edges=3",
 ]
-#: new spec → the old implementation's spec (legacy_samplers.py)
-OLD = {
-    "stratified": "stratified-old",
-    "stratified:weight=geometry": "stratified-old:weight=geometry",
-    "stratified:weight=geometry,pick=max": "stratified-old:weight=geometry,pick=max",
-    "poisson-disk": "poisson-disk-old",
-    "poisson-disk:weight=geometry": "poisson-disk-old:weight=geometry",
-}
 #: the paper's sampler and the recommended one
 PAPER, RECOMMENDED = "geometry", "poisson-disk:weight=geometry"
 
@@ -100,19 +90,18 @@ def bench_frame(depth, rgb, intr, ks, repeats: int) -> None:
     rng = np.random.default_rng(0)
     for k in ks:
         new = times(lambda k=k: weighted_without_replacement(score, k, rng), repeats)
-        old = times(lambda k=k: legacy_samplers.weighted_without_replacement(score, k, rng), repeats)
         print(
             f"  K={k}: weighted draw from {int((score > 0).sum())} weights (normals given): "
-            f"urn {ms(new)} ms, key per pixel {ms(old)} ms (median, min); old / new {old[0] / new[0]:.1f}x"
+            f"urn {ms(new)} ms (median, min)"
         )
     for k in ks:
         print(f"  K={k}")
         print(
             f"    {'sampler':44s} {'given: med':>10s} {'min':>7s} {'end to end':>11s} {'min':>7s} "
-            f"{'/uniform':>8s} {'/geometry':>9s} {'old/new':>8s} {'coverage':>8s} {'min pair':>8s}"
+            f"{'/uniform':>8s} {'/geometry':>9s} {'coverage':>8s} {'min pair':>8s}"
         )
         rows = {}
-        for spec in SAMPLERS + [OLD[s] for s in SAMPLERS if s in OLD]:
+        for spec in SAMPLERS:
 
             def draw(spec=spec, k=k, seed=0, given=True):
                 return sample(
@@ -136,16 +125,9 @@ def bench_frame(depth, rgb, intr, ks, repeats: int) -> None:
             )
         for spec in SAMPLERS:
             given, whole, coverage, spread = rows[spec]
-            old = f"{rows[OLD[spec]][0][0] / given[0]:7.1f}x" if spec in OLD else f"{'':8s}"
             print(
                 f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
-                f"{given[0] / rows['geometry'][0][0]:9.2f} {old} {coverage:8.2f} {spread:8.2f}"
-            )
-        for spec in OLD.values():
-            given, whole, coverage, spread = rows[spec]
-            print(
-                f"    {spec:44s} {ms(given)}    {ms(whole)} {given[0] / rows['uniform'][0][0]:8.1f} "
-                f"{given[0] / rows['geometry'][0][0]:9.2f} {'':8s} {coverage:8.2f} {spread:8.2f}"
+                f"{given[0] / rows['geometry'][0][0]:9.2f} {coverage:8.2f} {spread:8.2f}"
             )
         paper, recommended = rows[PAPER][1], rows[RECOMMENDED][1]
         print(
@@ -167,7 +149,6 @@ def main() -> None:
     numba.set_num_threads(args.threads)
     for spec in (
         "poisson-disk",
-        "poisson-disk-old",
         "stratified",
         "geometry",
     ):  # numba compiles here, untimed

@@ -47,7 +47,7 @@ def _frame(width: int, height: int, k: int, seed: int = 0):
 
 def _backend(device: str, dtype: str, **options):
     from geosparse.completion.marigold import MarigoldDCBackend, MarigoldDCConfig
-    from geosparse.completion.marigold_toy import toy_pipeline
+    from geosparse.testing import toy_pipeline
 
     config = MarigoldDCConfig(
         device=device, dtype=dtype, seed=SEED, **{"processing_resolution": 0, **options}

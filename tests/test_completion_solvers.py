@@ -61,7 +61,7 @@ def _direct(rgb, sparse):
 
 def _stencil_matrix(stencil):
     """The (H·W, H·W) CSR matrix of an (H, W, 9) stencil, pixels in raster order."""
-    return sp.csr_matrix(mg._dense_matrix(stencil))
+    return sp.csr_matrix(mg.dense_matrix(stencil))
 
 
 # ----------------------------------------------------------------------------- colorization system
@@ -132,7 +132,7 @@ def test_v_cycle_converges_fast_on_a_poisson_problem(shape):
     x, r = np.zeros_like(b), np.zeros_like(b)
     norms = []
     for _ in range(6):
-        mg._residual(stencil, x, b, r)
+        mg.residual(stencil, x, b, r)
         norms.append(np.linalg.norm(r))
         x += mg.v_cycle(hierarchy, r, np.zeros_like(b))
     # about 0.1 per cycle for black-box multigrid with ILU smoothing on Poisson
@@ -155,9 +155,9 @@ def test_ilu_of_a_single_line_is_the_exact_factorisation(shape):
     stencil, rhs = colorization_system(grey_level(rgb), sparse)
     lower, upper = mg.incomplete_lu(stencil)
     x = np.zeros_like(rhs)
-    mg._ilu_solve(lower, upper, rhs, x)  # a tridiagonal matrix has no fill: ILU(0) is LU
+    mg.ilu_solve(lower, upper, rhs, x)  # a tridiagonal matrix has no fill: ILU(0) is LU
     residual = np.zeros_like(rhs)
-    mg._residual(stencil, x, rhs, residual)
+    mg.residual(stencil, x, rhs, residual)
     assert np.abs(residual).max() < 1e-6 * np.abs(rhs).max()  # float32 factors
 
 
@@ -214,7 +214,7 @@ def test_v_cycle_contracts_on_its_own_where_unbounded_weights_diverged():
     x, r = np.zeros_like(b), np.zeros_like(b)
     norms = []
     for _ in range(7):
-        mg._residual(stencil, x, b, r)
+        mg.residual(stencil, x, b, r)
         norms.append(np.linalg.norm(r))
         x += mg.v_cycle(hierarchy, r, np.zeros_like(b))
     assert all(later < earlier for earlier, later in zip(norms, norms[1:]))

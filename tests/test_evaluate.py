@@ -253,7 +253,7 @@ def test_exclude_sampled_and_registered_measures(tmp_path, monkeypatch):
     from geosparse.evaluation import runner
 
     monkeypatch.setitem(
-        runner._MEASURES, "drawn_depth", lambda ctx: {"mean_drawn": float(ctx.sample.values.mean())}
+        runner.MEASURES, "drawn_depth", lambda ctx: {"mean_drawn": float(ctx.sample.values.mean())}
     )
     run_evaluation(_config(ks=(10,), seeds=(0,), exclude_sampled=True), tmp_path)
     record = json.loads(_lines(tmp_path)[0])

@@ -8,11 +8,11 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from geosparse.learn.augment import (  # noqa: E402
-    _vignetting,  # noqa: E402
     colour_dropout,
     gaussian_blur,
     jpeg,
     photometric,
+    vignetting,  # noqa: E402
 )
 
 
@@ -57,7 +57,7 @@ def test_jpeg_round_trip_is_close_at_high_quality_and_lossy_at_low():
 
 def test_vignetting_darkens_corners_by_the_stated_factor_and_not_the_centre():
     flat = torch.ones((3, 21, 21))
-    out = _vignetting(flat, 0.4)
+    out = vignetting(flat, 0.4)
     assert float(out[0, 10, 10]) == pytest.approx(1.0)
     assert float(out[0, 0, 0]) == pytest.approx(0.6)
 

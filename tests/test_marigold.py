@@ -1,6 +1,6 @@
 """The marigold-dc backend on a tiny random-weight Marigold pipeline built here (CPU, offline).
 
-The pipeline (:func:`geosparse.completion.marigold_toy.toy_pipeline`) has the real architecture
+The pipeline (:func:`geosparse.testing.toy_pipeline`) has the real architecture
 types (U-Net with 8 input / 4 output channels, a VAE with a downscaling factor of 8, DDIM with
 v-prediction and trailing spacing) at toy widths, and an injected empty-text embedding instead of a
 tokenizer and text encoder (one variant has a toy CLIP pair, laid out like the real checkpoint).
@@ -36,7 +36,7 @@ def pipe():
     """The toy pipeline with an injected empty-text embedding instead of a tokenizer and text encoder."""
     torch = pytest.importorskip("torch")
     pytest.importorskip("diffusers")
-    from geosparse.completion.marigold_toy import toy_pipeline
+    from geosparse.testing import toy_pipeline
 
     # Two threads on two cores shared with other jobs spin-wait badly on these tiny tensors.
     threads = torch.get_num_threads()
@@ -61,7 +61,7 @@ def embedding_checkpoint_dir(pipe, tmp_path_factory):
 @pytest.fixture(scope="module")
 def text_pipe_and_dir(pipe, tmp_path_factory):
     """A toy pipeline with tokenizer and text encoder (laid out like the real checkpoint), saved."""
-    from geosparse.completion.marigold_toy import toy_pipeline
+    from geosparse.testing import toy_pipeline
 
     text_pipe = toy_pipeline(text_encoder=True)
     root = tmp_path_factory.mktemp("toy-marigold-text")
@@ -372,7 +372,7 @@ def test_precision_follows_dtype_and_latent_dtype(pipe, monkeypatch):
     """fp32 on the CPU by default; dtype=bf16 puts networks and latent in bfloat16 (Marigold-DC's
     setting), latent_dtype=fp32 keeps the latent in float32; s and t stay float32."""
     torch = pytest.importorskip("torch")
-    from geosparse.completion.marigold_toy import toy_pipeline
+    from geosparse.testing import toy_pipeline
 
     default = _backend(pipe)
     assert default.dtype == torch.float32 and default.settings.latent_dtype is None

@@ -12,8 +12,8 @@ import geosparse as gs
 from geosparse.errors import NotEnoughPixelsError
 from geosparse.geometry import DEFAULT_BETA
 from geosparse.geometry.normals_at import cosine_of_pixel, pixel_scratch, view_cosine_at, window_geometry
+from geosparse.samplers.poisson_disk import throw_darts
 from geosparse.samplers.spatial import (
-    _throw_darts,
     cell_of,
     poisson_disk_radius_bound,
     poisson_disk_start_radius,
@@ -220,7 +220,7 @@ def test_poisson_disk_rounds_that_reopen_only_pixels_of_weight_zero_jump_as_the_
     draws = []
     for _ in range(4000):
         envelope, score = np.ones(h * w, np.float32), np.full(h * w, -1, np.float32)
-        flat, radius = _throw_darts(envelope, score, frame, 1.0, depth.shape, h * w, k, rng, None)
+        flat, radius = throw_darts(envelope, score, frame, 1.0, depth.shape, h * w, k, rng, None)
         draws.append((tuple(sorted(flat)), round(radius**2, 9)))
     assert fit_p_value(draws, law) > 1e-3
 

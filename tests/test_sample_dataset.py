@@ -82,7 +82,7 @@ def test_a_sampler_without_weights_writes_none(tmp_path):
 
 def test_an_interrupted_run_resumes_to_the_same_files_and_manifest(tmp_path, monkeypatch):
     sample_dataset(_config(), tmp_path / "whole")
-    write, calls = sd._write, {"n": 0}
+    write, calls = sd.write_unit, {"n": 0}
 
     def interrupt_after_three(out, entry):
         calls["n"] += 1
@@ -90,10 +90,10 @@ def test_an_interrupted_run_resumes_to_the_same_files_and_manifest(tmp_path, mon
             raise KeyboardInterrupt
         return write(out, entry)
 
-    monkeypatch.setattr(sd, "_write", interrupt_after_three)
+    monkeypatch.setattr(sd, "write_unit", interrupt_after_three)
     with pytest.raises(KeyboardInterrupt):
         sample_dataset(_config(), tmp_path / "cut")
-    monkeypatch.setattr(sd, "_write", write)
+    monkeypatch.setattr(sd, "write_unit", write)
     assert len(_files(tmp_path / "cut")) == 3 and not (tmp_path / "cut" / "manifest.json").exists()
     (tmp_path / "cut" / "samples.jsonl").open("a").write('{"frame": "synth')  # a line cut by a kill
     assert sample_dataset(_config(), tmp_path / "cut").n_run == 5

@@ -104,3 +104,100 @@ def test_the_completion_package_loads_no_torch():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "[]", result.stdout
+
+
+#: The most lines a module may have (docs/development.md).
+MAX_LINES = 600
+TESTS = Path(__file__).resolve().parent
+
+
+def test_no_module_is_over_the_line_limit():
+    long = {
+        name: n for name, path in _modules().items() if (n := len(path.read_text().splitlines())) > MAX_LINES
+    }
+    assert long == {}, f"modules over {MAX_LINES} lines: {long}"
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def private_reach_ins(path: Path, package: str) -> list[str]:
+    """The places where the file at ``path`` (in ``package``) uses another geosparse module's
+    private name: ``from m import _x``, an import of a private module of another package, or
+    ``m._x`` on a module it imported (``import geosparse.m as m``, ``from geosparse import m``)."""
+    tree = ast.parse(path.read_text(), str(path))
+    found: list[str] = []
+    modules: set[str] = set()  # local names bound to imported geosparse modules (or packages)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                target = f"{base}.{node.module}" if node.module else base
+            else:
+                target = node.module or ""
+            if target.split(".")[0] != "geosparse":
+                continue
+            parts = target.split(".")
+            for i, part in enumerate(parts):
+                owner = ".".join(parts[:i])
+                if _private(part) and not (package == owner or package.startswith(owner + ".")):
+                    found.append(f"line {node.lineno}: private module {target}")
+            for alias in node.names:
+                if _private(alias.name):
+                    found.append(f"line {node.lineno}: from {target} import {alias.name}")
+                else:
+                    modules.add(alias.asname or alias.name)
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split(".")[0] == "geosparse":
+                    modules.add(alias.asname or alias.name.split(".")[0])
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            value = node.value
+            while isinstance(value, ast.Attribute):
+                value = value.value
+            if isinstance(value, ast.Name) and value.id in modules:
+                found.append(f"line {node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_the_reach_in_finder_sees_each_kind(tmp_path):
+    code = (
+        "from geosparse.evaluation.runner import _open, select_frames\n"
+        "from ..torch._checks import as_depth_batch\n"
+        "from ._own import helper\n"
+        "from geosparse.completion import multigrid as mg\n"
+        "import geosparse as gs\n"
+        "mg._residual(1)\n"
+        "gs.evaluation.runner._MEASURES\n"
+        "obj._field\n"
+    )
+    path = tmp_path / "m.py"
+    path.write_text(code)
+    found = private_reach_ins(path, "geosparse.cli")
+    assert found == [
+        "line 1: from geosparse.evaluation.runner import _open",
+        "line 2: private module geosparse.torch._checks",
+        "line 6: mg._residual",
+        "line 7: gs.evaluation.runner._MEASURES",
+    ], found
+    # a private module of one's own package (torch._checks from inside geosparse.torch) is its own
+    assert [hit[:6] for hit in private_reach_ins(path, "geosparse.torch")] == ["line 1", "line 6", "line 7"]
+
+
+def test_no_module_uses_another_modules_private_names():
+    found = {}
+    for name, path in _modules().items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        if hits := private_reach_ins(path, package):
+            found[name] = hits
+    assert found == {}, found
+
+
+def test_the_tests_use_no_private_name_of_the_package():
+    found = {}
+    for path in sorted(TESTS.glob("*.py")):
+        if hits := private_reach_ins(path, "tests"):
+            found[path.name] = hits
+    assert found == {}, found

@@ -206,7 +206,7 @@ def test_poisson_disk_at_a_fixed_distance_follows_dart_throwing():
     # the phase itself (sample() raises where fewer than K fit)
     batch = torch.from_numpy(weights).expand(3000, 2, 3).contiguous()
     live = torch.ones(3000, 6, dtype=torch.bool)
-    keys = spatial._keys(batch.flatten(1), live, torch.Generator().manual_seed(9))
+    keys = spatial.draw_keys(batch.flatten(1), live, torch.Generator().manual_seed(9))
     found, _ = spatial.dart_throwing_by_keys(
         keys,
         3,

@@ -59,6 +59,9 @@ import numpy as np
 
 __all__ = [
     "Hierarchy",
+    "residual",
+    "ilu_solve",
+    "dense_matrix",
     "build_hierarchy",
     "v_cycle",
     "apply_stencil",
@@ -93,7 +96,7 @@ def apply_stencil(stencil, x, out):
 
 
 @numba.njit(**_JIT)
-def _residual(stencil, x, b, out):
+def residual(stencil, x, b, out):
     """out = b − A·x (all (H + 2, W + 2), border 0)."""
     h, w = stencil.shape[0], stencil.shape[1]
     for i in range(h):
@@ -167,7 +170,7 @@ def incomplete_lu(stencil: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @numba.njit(**_JIT)
-def _ilu_solve(lower, upper, r, out):
+def ilu_solve(lower, upper, r, out):
     """out = (LU)⁻¹·r for the factors of :func:`incomplete_lu` (padded arrays; out may be r)."""
     h, w = lower.shape[0], lower.shape[1]
     for i in range(h):  # L·y = r, L unit lower
@@ -370,7 +373,7 @@ def transposed(stencil):
     return out
 
 
-def _dense_matrix(stencil: np.ndarray) -> np.ndarray:
+def dense_matrix(stencil: np.ndarray) -> np.ndarray:
     """(H·W, H·W) float64 matrix of an (H, W, 9) stencil, pixels in raster order."""
     h, w = stencil.shape[:2]
     matrix = np.zeros((h * w, h * w))
@@ -424,7 +427,7 @@ def build_hierarchy(stencil: np.ndarray, fixed: np.ndarray) -> Hierarchy:
     # the V-cycle is only a preconditioner: float32 operators halve the memory it streams
     smoothing = [s.astype(np.float32) for s in stencils]
     work = [[np.zeros((s.shape[0] + 2, s.shape[1] + 2)) for _ in range(3)] for s in stencils]
-    inverse = np.linalg.pinv(_dense_matrix(stencils[-1]))
+    inverse = np.linalg.pinv(dense_matrix(stencils[-1]))
     return Hierarchy(stencils, smoothing, factors, interpolations, restrictions, inverse, work)
 
 
@@ -439,7 +442,7 @@ def v_cycle(hierarchy: Hierarchy, b: np.ndarray, out: np.ndarray, level: int = 0
     residual = hierarchy.work[level][2]
     coarse_x, coarse_b, _ = hierarchy.work[level + 1]
     lu = hierarchy.factors[level]
-    _ilu_solve(*lu, b, out)  # pre-smoothing from 0
+    ilu_solve(*lu, b, out)  # pre-smoothing from 0
     _restrict_residual(stencil, out, b, hierarchy.restrictions[level], coarse_b)
     v_cycle(hierarchy, coarse_b, coarse_x, level + 1)
     _prolong_add(hierarchy.interpolations[level], coarse_x, out)

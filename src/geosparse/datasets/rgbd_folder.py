@@ -9,10 +9,8 @@ Two layouts are recognised under ``path``:
   same stem.
 
 Depth scale (units per metre of integer depth) and intrinsics, per frame, come from the first
-of: a ``camera.json`` in the frame folder, a ``camera.json`` in ``path``, the options ``scale``
-and ``intrinsics`` given to the reader, and — only for folders named ``nyu_raw``, ``tum`` or
-``sun`` with no camera file, the three sample frames of ``../shared/data/rgbd`` — the built-in
-table :data:`KNOWN_CAMERAS` (docs/method.md, Data). ``camera.json`` looks like
+of: a ``camera.json`` in the frame folder, a ``camera.json`` in ``path``, and the options
+``scale`` and ``intrinsics`` given to the reader. ``camera.json`` looks like
 ``{"depth_scale": 5000, "intrinsics": "tum"}``; ``intrinsics`` is anything
 :meth:`Intrinsics.parse` takes (a preset, ``"fx,fy,cx,cy"``, a file name relative to the JSON)
 or a list ``[fx, fy, cx, cy]``.
@@ -35,20 +33,12 @@ from ..validation import as_rgb
 from .protocols import LazyFrames
 from .registry import Frame, register_dataset
 
-__all__ = ["open_rgbd_folder", "KNOWN_CAMERAS", "FrameFiles"]
+__all__ = ["open_rgbd_folder", "FrameFiles"]
 
 COLOR_STEMS = ("color", "rgb", "image")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 DEPTH_SUFFIXES = (".png", ".npy")
 CAMERA_FILE = "camera.json"
-
-#: Cameras of the sample frames in ``../shared/data/rgbd`` by folder name (docs/method.md, Data):
-#: (depth units per metre, intrinsics preset).
-KNOWN_CAMERAS: dict[str, tuple[float, str]] = {
-    "nyu_raw": (1000.0, "nyu-depth"),
-    "tum": (5000.0, "tum"),
-    "sun": (1000.0, "primesense"),
-}
 
 
 class FrameFiles:
@@ -65,7 +55,6 @@ def open_rgbd_folder(
     intrinsics=None,
     protocol: str = "full",
     eigen_crop: bool = False,
-    known_cameras: bool = True,
     depth_range: str = "indoor",
 ) -> LazyFrames:
     """Frames of an RGB-D folder (see the module doc for layouts and camera precedence).
@@ -76,7 +65,6 @@ def open_rgbd_folder(
     scale : depth units per metre for integer depth files without a camera file.
     intrinsics : preset, file, or ``"fx,fy,cx,cy"`` for frames without a camera file.
     protocol, eigen_crop : see :mod:`geosparse.datasets.protocols`.
-    known_cameras : use :data:`KNOWN_CAMERAS` for folders named like the sample frames.
     depth_range : the median depth the sensor sees, for the check of the depth scale
         (:func:`~geosparse.io.depth_range`: ``indoor``, ``outdoor`` or ``"LO:HI"`` metres).
     """
@@ -95,7 +83,7 @@ def open_rgbd_folder(
 
     def load(frame_id: str) -> Frame:
         f = files[frame_id]
-        frame_scale, frame_intr = _camera_for(f, root_camera, scale, default_intrinsics, known_cameras)
+        frame_scale, frame_intr = _camera_for(f, root_camera, scale, default_intrinsics)
         # .npy depth is float metres already; the scale is for integer PNG units
         depth = load_depth(
             f.depth, None if f.depth.suffix.lower() == ".npy" else frame_scale, plausible=plausible
@@ -197,13 +185,10 @@ def _parse_camera_intrinsics(value, path: Path) -> Intrinsics:
     return Intrinsics.parse(beside if os.path.isfile(beside) else value)  # isfile: False for any bad name
 
 
-def _camera_for(files: FrameFiles, root_camera, scale, intrinsics, known_cameras) -> tuple[float, Intrinsics]:
+def _camera_for(files: FrameFiles, root_camera, scale, intrinsics) -> tuple[float, Intrinsics]:
     """Depth scale and intrinsics of one frame, by the precedence of the module doc."""
     frame_camera = _read_camera_file(files.folder / CAMERA_FILE) if files.folder else None
-    known = KNOWN_CAMERAS.get(files.id) if known_cameras and frame_camera is None else None
     sources = [frame_camera or {}, root_camera or {}, {"scale": scale, "intrinsics": intrinsics}]
-    if known is not None:
-        sources.append({"scale": known[0], "intrinsics": Intrinsics.preset(known[1])})
     frame_scale = next((s["scale"] for s in sources if s.get("scale") is not None), PNG_DEFAULT_SCALE)
     frame_intr = next((s["intrinsics"] for s in sources if s.get("intrinsics") is not None), None)
     if frame_intr is None:

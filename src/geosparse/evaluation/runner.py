@@ -61,6 +61,9 @@ __all__ = [
     "RESULTS_FILE",
     "unique_records",
     "CONFIG_FILE",
+    "MEASURES",
+    "open_configured_dataset",
+    "select_frames",
 ]
 
 #: Backends the local executor keeps in one process (:attr:`EvaluationJob.single_process`).
@@ -94,14 +97,15 @@ class UnitContext:
 
 
 Measure = Callable[[UnitContext], dict]
-_MEASURES: dict[str, Measure] = {}
+#: The measures :func:`register_measure` registered, by name: each adds its fields to every record.
+MEASURES: dict[str, Measure] = {}
 
 
 def register_measure(name: str) -> Callable[[Measure], Measure]:
     """Register ``fn(context: UnitContext) -> {field: number}``; its fields join every record."""
 
     def decorate(fn: Measure) -> Measure:
-        _MEASURES[name] = fn
+        MEASURES[name] = fn
         return fn
 
     return decorate
@@ -268,8 +272,8 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
     store = ResultsStore(out / RESULTS_FILE, check=record_problem)
     stored = unique_records(store.records(), store.path)
     _check_compatible(config, out, has_results=bool(stored))
-    dataset = _open(config)
-    frames = _select_frames(dataset, config)
+    dataset = open_configured_dataset(config)
+    frames = select_frames(dataset, config)
     _remember_settings(config, out)  # only once the dataset opened: a typo must not stick
     finished = {unit_key(r) for r in stored if r.get("status") == "ok"}
     todo = [
@@ -375,11 +379,12 @@ def _remember_settings(config: EvaluationConfig, out: Path) -> None:
         tmp.write_text(json.dumps(config.fixed_settings(), indent=2, sort_keys=True) + "\n")
 
 
-def _open(config: EvaluationConfig):
+def open_configured_dataset(config: EvaluationConfig):
+    """The dataset reader ``config`` names, opened with its options."""
     return open_dataset(config.dataset, **config.dataset_options)
 
 
-def _select_frames(dataset, config: EvaluationConfig) -> list[tuple[int, str]]:
+def select_frames(dataset, config: EvaluationConfig) -> list[tuple[int, str]]:
     """(position in the dataset, frame id) of the frames to evaluate, in dataset order."""
     ids = getattr(dataset, "ids", None)
     if ids is None:  # a reader without an id list: the ids come from the frames themselves
@@ -429,7 +434,7 @@ def measure_unit(
     result = depth_metrics(completion.depth, frame.gt, metric_mask)
     result["n_eval_pixels"] = int(metric_mask.sum())
     ctx = UnitContext(frame, drawn, completion.depth, valid, metric_mask, sample_from, completion)
-    for fn in _MEASURES.values():
+    for fn in MEASURES.values():
         result.update(fn(ctx))
     return result
 
@@ -550,7 +555,7 @@ class FrameEvaluator:
     def run(self, task: FrameTask) -> Iterator[tuple[tuple, dict]]:
         """``(unit key, record)`` of every unit of ``task``, as each is done."""
         if self._dataset is None:
-            self._dataset = _open(self.config)
+            self._dataset = open_configured_dataset(self.config)
         for record in _evaluate_frame(
             self._dataset, task.position, task.frame_id, task.units, self.config, self.backends
         ):

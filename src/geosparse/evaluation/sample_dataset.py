@@ -53,10 +53,11 @@ from ..samplers import SparseSample, check_sampler_spec, resolved_sampler_spec
 from .config import canonical_spec, check_grid
 from .records import sample_entry_problem
 from .resume import changed_settings, read_settings
-from .runner import ResultsStore, _open, _select_frames, run_folder
+from .runner import ResultsStore, open_configured_dataset, run_folder, select_frames
 from .units import draw_unit_sample, prepare_frame
 
 __all__ = [
+    "write_unit",
     "SampleDatasetConfig",
     "SampleDatasetJob",
     "sample_dataset",
@@ -193,7 +194,7 @@ class FrameSampler:
     def run(self, task: FrameTask) -> Iterator[tuple[tuple, dict]]:
         config = self.config
         if self._dataset is None:
-            self._dataset = _open(config)
+            self._dataset = open_configured_dataset(config)
         try:
             frame, normals, _ = prepare_frame(self._dataset, task.position, config.sample_from)
             if frame.id != task.frame_id:
@@ -254,7 +255,7 @@ def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> Sampl
     ):
         log = ResultsStore(out / LOG_FILE, check=sample_entry_problem, kind="sample entry")
         _check_compatible(config, out, bool(log.records()))
-        frames = _select_frames(_open(config), config)
+        frames = select_frames(open_configured_dataset(config), config)
         _check_names(frames)
         with atomic_write(out / SETTINGS_FILE) as tmp:
             tmp.write_text(json.dumps(config.fixed_settings(), indent=2, sort_keys=True) + "\n")
@@ -276,7 +277,7 @@ def sample_dataset(config: SampleDatasetConfig, out_dir, executor=None) -> Sampl
                 if unit in done:
                     continue
                 done.add(unit)
-                log.append(_write(out, entry))
+                log.append(write_unit(out, entry))
                 bar.update(1)
                 if postfix := session.progress():
                     bar.set_postfix(postfix, refresh=False)
@@ -315,7 +316,7 @@ def _write_together(out: Path, texts: dict[str, str]) -> None:
             staged[files[name]].write_text(text)
 
 
-def _write(out: Path, entry: dict) -> dict:
+def write_unit(out: Path, entry: dict) -> dict:
     """Move a finished unit's archive into place; return its log entry (without the bytes)."""
     entry = dict(entry)
     data = entry.pop("npz", None)

@@ -19,7 +19,14 @@ import torch
 import torch.nn.functional as F
 from PIL import Image
 
-__all__ = ["photometric", "colour_dropout", "gaussian_blur", "jpeg", "PHOTOMETRIC_PROBABILITIES"]
+__all__ = [
+    "photometric",
+    "vignetting",
+    "colour_dropout",
+    "gaussian_blur",
+    "jpeg",
+    "PHOTOMETRIC_PROBABILITIES",
+]
 
 #: How often each optional effect is applied to a training image.
 PHOTOMETRIC_PROBABILITIES = {"blur": 0.3, "noise": 0.5, "jpeg": 0.3, "vignetting": 0.3}
@@ -50,7 +57,7 @@ def photometric(rgb: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
     if rng.random() < PHOTOMETRIC_PROBABILITIES["jpeg"]:
         out = jpeg(out, int(rng.integers(30, 91)))
     if rng.random() < PHOTOMETRIC_PROBABILITIES["vignetting"]:
-        out = _vignetting(out, float(rng.uniform(0.1, 0.5)))
+        out = vignetting(out, float(rng.uniform(0.1, 0.5)))
     return out.clamp(0.0, 1.0)
 
 
@@ -94,7 +101,7 @@ def _sensor_noise(rgb: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
     return (rgb + sigma * noise).clamp(0.0, 1.0)
 
 
-def _vignetting(rgb: torch.Tensor, strength: float) -> torch.Tensor:
+def vignetting(rgb: torch.Tensor, strength: float) -> torch.Tensor:
     """Brightness × (1 − strength · r²), r the distance from the centre, 1 at the corners."""
     h, w = rgb.shape[-2:]
     y = torch.linspace(-1.0, 1.0, h).view(h, 1)

@@ -5,7 +5,8 @@
 - :mod:`.urn`: the weighted urn (draw ∝ weight, take out) the numba kernels draw from.
 - :mod:`.draws`: successive weighted draws without replacement, and uniform draws.
 - :mod:`.paper`: ``uniform`` and ``geometry`` (docs/method.md, The sampler).
-- :mod:`.spatial`: ``stratified`` and ``poisson-disk``.
+- :mod:`.spatial`: ``stratified`` (:mod:`.stratified`) and ``poisson-disk`` (:mod:`.poisson_disk`),
+  drawing by :mod:`.weighting`.
 - :mod:`.baselines`: ``bernoulli``, ``stereo`` and ``mixture``.
 - :mod:`.given`: ``given``, the frame's own sparse points (a dataset's hints, LiDAR, ...).
 - :mod:`.lidar`: ``lidar``, the returns of a rotating multi-beam LiDAR's scan (:mod:`.lidar_scan`).

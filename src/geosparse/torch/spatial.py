@@ -49,13 +49,13 @@ from ..samplers.spatial import (
     stratified_indices,
 )
 
-__all__ = ["stratified_draws", "poisson_disk_draws", "allocate_quotas", "dart_throwing_by_keys"]
+__all__ = ["draw_keys", "stratified_draws", "poisson_disk_draws", "allocate_quotas", "dart_throwing_by_keys"]
 
 #: Largest number of (accepted pixel, disk offset) pairs stamped at once (memory of a round).
 _STAMP_CHUNK = 1 << 22
 
 
-def _keys(weights: torch.Tensor, live: torch.Tensor, generator) -> torch.Tensor:
+def draw_keys(weights: torch.Tensor, live: torch.Tensor, generator) -> torch.Tensor:
     """float64 Efraimidis–Spirakis keys E / w on ``live`` pixels, +inf elsewhere."""
     exponential = torch.empty(weights.shape, dtype=torch.float64, device=weights.device)
     exponential.exponential_(generator=generator)
@@ -148,7 +148,7 @@ def stratified_draws(
     capacity = torch.zeros(batch, table.shape[0], dtype=torch.int64, device=weights.device)
     capacity.scatter_add_(1, cell.expand(batch, -1), (flat > 0).to(torch.int64))
     quota = allocate_quotas(capacity, k, generator)
-    keys = _keys(flat, flat > 0, generator)
+    keys = draw_keys(flat, flat > 0, generator)
     padded = torch.cat([keys, torch.full((batch, 1), torch.inf, dtype=keys.dtype, device=keys.device)], dim=1)
     most = int(quota.max())
     smallest = padded[:, table].topk(most, dim=2, largest=False, sorted=True).indices  # (B, C, most)
@@ -315,7 +315,7 @@ def poisson_disk_draws(
         live = positive[index] & (part_nearest >= radius2[:, None])
         needed = torch.tensor([k - sum(a.numel() for a in accepted[i]) for i in todo], device=weights.device)
         found, jammed = dart_throwing_by_keys(
-            _keys(flat[index], live, generator), w, radius2, needed, part_nearest
+            draw_keys(flat[index], live, generator), w, radius2, needed, part_nearest
         )
         nearest[index] = part_nearest
         next_todo = []
