@@ -111,11 +111,17 @@ MAX_LINES = 600
 TESTS = Path(__file__).resolve().parent
 
 
+#: Modules over the limit whose split is under way elsewhere (issue 23 splits the training loop);
+#: an entry must go once its module is split.
+BEING_SPLIT = {"geosparse.learn.training"}
+
+
 def test_no_module_is_over_the_line_limit():
-    long = {
-        name: n for name, path in _modules().items() if (n := len(path.read_text().splitlines())) > MAX_LINES
-    }
+    lines = {name: len(path.read_text().splitlines()) for name, path in _modules().items()}
+    long = {name: n for name, n in lines.items() if n > MAX_LINES and name not in BEING_SPLIT}
     assert long == {}, f"modules over {MAX_LINES} lines: {long}"
+    done = {name for name in BEING_SPLIT if lines.get(name, 0) <= MAX_LINES}
+    assert done == set(), f"{sorted(done)} are split now: take them out of BEING_SPLIT"
 
 
 def _private(name: str) -> bool:
@@ -159,7 +165,7 @@ def private_reach_ins(path: Path, package: str) -> list[str]:
                 value = value.value
             if isinstance(value, ast.Name) and value.id in modules:
                 found.append(f"line {node.lineno}: {ast.unparse(node)}")
-    return found
+    return sorted(found, key=lambda hit: int(hit.split()[1].rstrip(":")))
 
 
 def test_the_reach_in_finder_sees_each_kind(tmp_path):

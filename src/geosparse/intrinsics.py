@@ -25,6 +25,14 @@ class Intrinsics:
 
     ``width`` and ``height`` (pixels) are optional; when given, images used with these
     intrinsics must have that size.
+
+    Examples
+    --------
+    >>> from geosparse import Intrinsics
+    >>> Intrinsics.parse("525,525,319.5,239.5")
+    Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=None, height=None)
+    >>> Intrinsics.preset("tum").width
+    640
     """
 
     fx: float

@@ -106,6 +106,18 @@ def load_depth(
         ``outdoor``, ``"LO:HI"`` metres); a file of any format whose median falls outside it
         warns (:class:`DepthScaleWarning`: probably the wrong scale, or a float ``.npy`` in
         millimetres).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from geosparse.io import load_depth
+    >>> path = Path(tempfile.mkdtemp()) / "depth.npy"
+    >>> np.save(path, np.array([[1500, 0], [2000, 2500]], np.uint16))  # integer millimetres
+    >>> load_depth(path)
+    array([[1.5, 0. ],
+           [2. , 2.5]], dtype=float32)
     """
     plausible = depth_range(plausible)
     path = check_input_file(path, "depth file")

@@ -74,6 +74,16 @@ def depth_metrics(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = No
     """The metrics of :data:`METRIC_NAMES` of ``pred`` against ``gt`` (both (H, W) metres).
 
     ``mask`` defaults to ``gt > 0``; it must select at least one pixel with GT > 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse.evaluation import depth_metrics
+    >>> gt = np.full((2, 2), 2.0)
+    >>> pred = np.array([[2.0, 2.5], [2.0, 1.5]])  # errors 0, +0.5, 0, −0.5 m
+    >>> m = depth_metrics(pred, gt)
+    >>> m["mae"], round(m["rmse"], 4), m["absrel"], m["delta1"]
+    (0.25, 0.3536, 0.125, 0.5)
     """
     pred, gt = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
     if pred.shape != gt.shape:
@@ -119,6 +129,13 @@ def coverage(sampled: np.ndarray, mask: np.ndarray) -> float:
 
     Small when the samples cover the evaluated region evenly; ``sampled`` must hold a sample.
     The record-level form of :func:`coverage_distance`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse.evaluation import coverage
+    >>> round(coverage(np.eye(3, dtype=bool), np.ones((3, 3), bool)), 4)  # (4·1 + 2·√2) / 9
+    0.7587
     """
     sampled = np.asarray(sampled, dtype=bool)
     if not sampled.any():

@@ -201,7 +201,14 @@ def register_backend(name: str):
 
 
 def available_backends() -> list[str]:
-    """Names of the registered backends, with the installed plugins' (none imported)."""
+    """Names of the registered backends, with the installed plugins' (none imported).
+
+    Examples
+    --------
+    >>> from geosparse.completion import available_backends
+    >>> {"nearest", "linear", "colorization"} <= set(available_backends())
+    True
+    """
     return BACKENDS.names()
 
 
@@ -237,7 +244,21 @@ def get_backend(spec) -> CompletionBackend:
 
 
 def complete(rgb, sparse, intrinsics=None, *, backend="nearest") -> np.ndarray:
-    """Complete ``sparse`` depth guided by ``rgb`` with the named backend."""
+    """Complete ``sparse`` depth guided by ``rgb`` with the named backend.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse.completion import complete
+    >>> rgb = np.zeros((4, 5, 3), np.uint8)
+    >>> sparse = np.zeros((4, 5), np.float32)
+    >>> sparse[0, 0], sparse[3, 4] = 1.0, 3.0  # two measured pixels
+    >>> complete(rgb, sparse, backend="nearest")  # each pixel takes its nearest measurement
+    array([[1., 1., 1., 1., 3.],
+           [1., 1., 1., 3., 3.],
+           [1., 1., 3., 3., 3.],
+           [1., 3., 3., 3., 3.]], dtype=float32)
+    """
     rgb, sparse = check_inputs(rgb, sparse)
     return complete_with_uncertainty(get_backend(backend), rgb, sparse, intrinsics).depth
 

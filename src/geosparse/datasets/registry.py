@@ -100,5 +100,14 @@ def check_dataset_options(name: str, options: dict) -> dict:
 
 def open_dataset(name: str, **options) -> Sequence[Frame]:
     """Open the dataset registered as ``name`` with reader-specific options, checked first
-    (:func:`check_dataset_options`)."""
+    (:func:`check_dataset_options`).
+
+    Examples
+    --------
+    >>> from geosparse.datasets import open_dataset
+    >>> rooms = open_dataset("synthetic", frames=2, width=32, height=24)  # generated, with true depth
+    >>> frame = rooms[0]
+    >>> len(rooms), frame.id, frame.depth.shape, frame.rgb.shape
+    (2, 'synthetic-0-0000', (24, 32), (24, 32, 3))
+    """
     return DATASETS.build(name, **options)

@@ -67,6 +67,23 @@ def open_rgbd_folder(
     protocol, eigen_crop : see :mod:`geosparse.datasets.protocols`.
     depth_range : the median depth the sensor sees, for the check of the depth scale
         (:func:`~geosparse.io.depth_range`: ``indoor``, ``outdoor`` or ``"LO:HI"`` metres).
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from PIL import Image
+    >>> from geosparse.datasets import open_dataset
+    >>> root = Path(tempfile.mkdtemp())
+    >>> (root / "wall").mkdir()
+    >>> Image.fromarray(np.full((24, 32), 2000, np.uint16)).save(root / "wall" / "depth.png")  # mm
+    >>> Image.fromarray(np.zeros((24, 32, 3), np.uint8)).save(root / "wall" / "color.png")
+    >>> camera = {"depth_scale": 1000, "intrinsics": "30,30,16,12"}  # fx, fy, cx, cy
+    >>> _ = (root / "wall" / "camera.json").write_text(json.dumps(camera))
+    >>> frames = open_dataset("rgbd-folder", path=root)
+    >>> frames.ids, float(frames[0].depth[0, 0]), frames[0].intrinsics.fx
+    (['wall'], 2.0, 30.0)
     """
     plausible = io_depth_range(depth_range)
     root = Path(path)

@@ -34,6 +34,20 @@ def run_evaluation(config: EvaluationConfig, out_dir, executor=None) -> Summary:
     records, and so the report, do not depend on it. Returns the
     :class:`~geosparse.evaluation.report.Summary` built from ``results.jsonl``; its ``files``
     name summary.csv, summary.md, the figures and run.json.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from geosparse.evaluation import EvaluationConfig, run_evaluation
+    >>> config = EvaluationConfig(
+    ...     dataset="synthetic", dataset_options={"frames": 2, "width": 32, "height": 24},
+    ...     ks=(20,), samplers=("uniform", "geometry"), backends=("nearest",), seeds=(0,),
+    ...     figures=0, plots=False, progress=False,
+    ... )
+    >>> summary = run_evaluation(config, Path(tempfile.mkdtemp()) / "run")  # 2 frames × 2 samplers
+    >>> summary.n_succeeded, summary.n_failed, [row["sampler"] for row in summary.rows]
+    (4, 0, ['uniform', 'geometry'])
     """
     started = time.time()
     with run_folder(EvaluationJob(config), config.dataset_options.get("path"), out_dir, executor) as (

@@ -84,7 +84,14 @@ def bootstrap_mean_ci(
 def paired_bootstrap_ci(
     a, b, *, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0
 ) -> tuple[float, float, float]:
-    """Mean of A − B and its percentile bootstrap CI (frames resampled with replacement)."""
+    """Mean of A − B and its percentile bootstrap CI (frames resampled with replacement).
+
+    Examples
+    --------
+    >>> from geosparse.evaluation import paired_bootstrap_ci
+    >>> paired_bootstrap_ci([1.0, 2.0, 3.0, 4.0], [0.5, 1.5, 2.5, 3.5], n_resamples=1000)
+    (0.5, 0.5, 0.5)
+    """
     diff = _paired(a, b)
     low, high = bootstrap_mean_ci(diff, confidence=confidence, n_resamples=n_resamples, seed=seed)
     return float(diff.mean()) if diff.size else float("nan"), low, high
@@ -109,7 +116,15 @@ def wilcoxon_p(a, b) -> float:
 def compare_paired(
     a, b, *, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0
 ) -> PairedComparison:
-    """Bootstrap CI and Wilcoxon test of the paired difference A − B."""
+    """Bootstrap CI and Wilcoxon test of the paired difference A − B.
+
+    Examples
+    --------
+    >>> from geosparse.evaluation import compare_paired
+    >>> c = compare_paired([1.0, 2.0, 3.0, 4.0], [0.5, 1.0, 2.5, 3.5], n_resamples=1000)
+    >>> c.n, c.mean_difference, c.ci_low <= c.mean_difference <= c.ci_high, c.p_value
+    (4, 0.625, True, 0.125)
+    """
     mean, low, high = paired_bootstrap_ci(a, b, confidence=confidence, n_resamples=n_resamples, seed=seed)
     return PairedComparison(int(np.size(a)), mean, low, high, wilcoxon_p(a, b))
 

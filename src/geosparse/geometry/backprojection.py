@@ -16,6 +16,14 @@ def pixel_rays(height: int, width: int, intrinsics: Intrinsics) -> tuple[np.ndar
     Returns ``(xn, yn)``, float64 arrays of shape (1, W) and (H, 1):
     ``xn = (u − cx)/fx``, ``yn = (v − cy)/fy`` for zero-based column u and row v, so the
     viewing ray of pixel (v, u) is ``(xn[u], yn[v], 1)``.
+
+    Examples
+    --------
+    >>> from geosparse import Intrinsics
+    >>> from geosparse.geometry import pixel_rays
+    >>> xn, yn = pixel_rays(2, 3, Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5))
+    >>> xn.tolist(), yn.tolist()
+    ([[-1.0, -0.5, 0.0]], [[-0.75], [-0.25]])
     """
     xn = (np.arange(width, dtype=np.float64) - intrinsics.cx) / intrinsics.fx
     yn = (np.arange(height, dtype=np.float64) - intrinsics.cy) / intrinsics.fy
@@ -34,6 +42,16 @@ def backproject(depth, intrinsics, *, allow_nonfinite: bool = False) -> np.ndarr
     -------
     (H, W, 3) float32 points in metres, camera frame (x right, y down, z forward).
     Pixels without depth give (0, 0, 0).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse import Intrinsics
+    >>> depth = np.full((4, 5), 2.0, np.float32)  # a wall 2 m in front of the camera
+    >>> intr = Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5)
+    >>> from geosparse import backproject
+    >>> backproject(depth, intr)[0, 0].tolist()  # pixel (u, v) = (0, 0): ((0 − 2)·2/2, (0 − 1.5)·2/2, 2)
+    [-2.0, -1.5, 2.0]
     """
     depth = as_depth(depth, allow_nonfinite=allow_nonfinite)
     intr = check_intrinsics(intrinsics, depth)

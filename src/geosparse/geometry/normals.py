@@ -117,6 +117,16 @@ class SurfaceNormals:
         """(H, W) float32 ``|nᵀv|^power`` with v = p/‖p‖ the unit viewing ray; 0 where not valid.
 
         Returns a new array on every call.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from geosparse import Intrinsics
+        >>> depth = np.full((4, 5), 2.0, np.float32)  # a wall 2 m in front of the camera
+        >>> intr = Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5)
+        >>> from geosparse import estimate_normals
+        >>> estimate_normals(depth, intr).view_cosine(2.0)[1, 2].round(4)  # cos² θ, p = (0, -0.5, 2)
+        np.float32(0.9412)
         """
         power = float(power)
         if self._cosine is None:
@@ -147,6 +157,19 @@ def estimate_normals(
     Returns
     -------
     :class:`SurfaceNormals`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse import Intrinsics
+    >>> depth = np.full((4, 5), 2.0, np.float32)  # a wall 2 m in front of the camera
+    >>> intr = Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5)
+    >>> from geosparse import estimate_normals
+    >>> geo = estimate_normals(depth, intr)
+    >>> bool(geo.valid.all()), geo.normals[1, 2].tolist(), float(geo.curvature.max())
+    (True, [-0.0, -0.0, -1.0], 0.0)
+    >>> geo.view_cosine()[0, 0].round(4)  # |nᵀp|/‖p‖ of the corner: 2 / ‖(-2, -1.5, 2)‖
+    np.float32(0.6247)
     """
     depth = as_depth(depth, allow_nonfinite=True)
     intr = check_intrinsics(intrinsics, depth)

@@ -118,7 +118,18 @@ def view_cosine_at(depth, intrinsics, pixels, *, window: int = 5, min_points: in
     """(M,) float32 view cosine |nᵀp|/‖p‖ of the window-mode PCA normal at the flat pixel
     indices ``pixels`` of ``depth`` ((H, W) metres, 0/NaN/inf = missing); 0 where a pixel gets
     no normal. Equals ``estimate_normals(depth, intrinsics, window=window,
-    min_points=min_points).view_cosine().ravel()[pixels]`` to rounding."""
+    min_points=min_points).view_cosine().ravel()[pixels]`` to rounding.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse import Intrinsics
+    >>> depth = np.full((4, 5), 2.0, np.float32)  # a wall 2 m in front of the camera
+    >>> intr = Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5)
+    >>> from geosparse.geometry import view_cosine_at
+    >>> view_cosine_at(depth, intr, [0, 7]).round(4)  # the corner, and (row 1, column 2)
+    array([0.6247, 0.9701], dtype=float32)
+    """
     depth = as_depth(depth, allow_nonfinite=True)
     intr = check_intrinsics(intrinsics, depth)
     pixels = np.ascontiguousarray(pixels, dtype=np.int64).ravel()

@@ -49,7 +49,19 @@ ReliabilityOptions.__option_defaults__ = {
 
 
 def angle_score(normals: SurfaceNormals, beta: float = DEFAULT_BETA) -> np.ndarray:
-    """(H, W) float32 ``cos^β θ`` in [0, 1]; 0 where there is no normal."""
+    """(H, W) float32 ``cos^β θ`` in [0, 1]; 0 where there is no normal.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse import Intrinsics
+    >>> depth = np.full((4, 5), 2.0, np.float32)  # a wall 2 m in front of the camera
+    >>> intr = Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5)
+    >>> from geosparse import estimate_normals
+    >>> from geosparse.geometry import angle_score
+    >>> angle_score(estimate_normals(depth, intr), beta=2.0)[0, 0].round(4)  # 4 / 10.25
+    np.float32(0.3902)
+    """
     return normals.view_cosine(check_value(beta, Beta, "beta"))
 
 
@@ -85,6 +97,21 @@ def reliability(
     Returns
     -------
     (H, W) float32 in [0, 1], 0 where no normal could be estimated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse import Intrinsics
+    >>> depth = np.full((4, 5), 2.0, np.float32)  # a wall 2 m in front of the camera
+    >>> intr = Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5)
+    >>> from geosparse import reliability
+    >>> reliability(depth, intr).round(2)  # cos θ: 1 straight ahead, less towards the corners
+    array([[0.62, 0.74, 0.8 , 0.74, 0.62],
+           [0.7 , 0.87, 0.97, 0.87, 0.7 ],
+           [0.7 , 0.87, 0.97, 0.87, 0.7 ],
+           [0.62, 0.74, 0.8 , 0.74, 0.62]], dtype=float32)
+    >>> bool((reliability(depth, intr, beta=4.0) <= reliability(depth, intr)).all())
+    True
     """
     if isinstance(depth, SurfaceNormals):
         normals = depth

@@ -171,7 +171,14 @@ def register_sampler(
 
 
 def available_samplers() -> list[str]:
-    """Names of the registered samplers, with the installed plugins' (none imported)."""
+    """Names of the registered samplers, with the installed plugins' (none imported).
+
+    Examples
+    --------
+    >>> from geosparse import available_samplers
+    >>> {"uniform", "geometry", "poisson-disk", "stratified"} <= set(available_samplers())
+    True
+    """
     return SAMPLERS.names()
 
 
@@ -245,6 +252,23 @@ def sample(
     Returns
     -------
     :class:`SparseSample`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse import Intrinsics
+    >>> depth = np.full((4, 5), 2.0, np.float32)  # a wall 2 m in front of the camera
+    >>> intr = Intrinsics(fx=2.0, fy=2.0, cx=2.0, cy=1.5)
+    >>> from geosparse import sample
+    >>> drawn = sample(depth, 3, sampler="uniform", seed=0)
+    >>> drawn.rows.size, float(drawn.depth.sum()), drawn.sampler  # 3 pixels of 2 m
+    (3, 6.0, 'uniform')
+    >>> again = sample(depth, 3, sampler="uniform", seed=0)
+    >>> bool((again.rows == drawn.rows).all() and (again.cols == drawn.cols).all())  # same seed
+    True
+    >>> weighted = sample(depth, 3, intrinsics=intr, seed=0)  # the paper's geometry sampler
+    >>> weighted.sampler, weighted.weights.shape
+    ('geometry', (4, 5))
     """
     name, options = SAMPLERS.check(sampler, **options)
     member = SAMPLERS.member(name)

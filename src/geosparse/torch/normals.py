@@ -101,6 +101,16 @@ def estimate_normals(
     Returns
     -------
     :class:`BatchNormals` on the device of ``depth`` (no autograd graph).
+
+    Examples
+    --------
+    >>> import torch
+    >>> from geosparse import Intrinsics
+    >>> from geosparse.torch import estimate_normals
+    >>> depth = torch.full((2, 4, 5), 2.0)  # a batch of two walls 2 m away
+    >>> geo = estimate_normals(depth, Intrinsics(2.0, 2.0, 2.0, 1.5))
+    >>> geo.normals.shape, geo.normals[0, :, 1, 2].tolist(), bool(geo.valid.all())
+    (torch.Size([2, 3, 4, 5]), [-0.0, -0.0, -1.0], True)
     """
     depth = as_depth_batch(depth, allow_nonfinite=True)
     table = intrinsics_batch(intrinsics, depth)

@@ -153,6 +153,17 @@ def sample(
     Returns
     -------
     :class:`BatchSample` on the device of ``depth`` (no autograd graph).
+
+    Examples
+    --------
+    >>> import torch
+    >>> from geosparse import Intrinsics
+    >>> from geosparse.torch import sample
+    >>> depth = torch.full((2, 24, 32), 2.0)
+    >>> seeded = torch.Generator().manual_seed(0)
+    >>> drawn = sample(depth, 50, intrinsics=Intrinsics(30, 30, 16, 12), generator=seeded)
+    >>> drawn.indices.shape, (drawn.depth > 0).sum(dim=(1, 2)).tolist()
+    (torch.Size([2, 50]), [50, 50])
     """
     name, options = parse_spec(sampler)
     if name not in SAMPLERS:

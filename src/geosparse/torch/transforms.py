@@ -61,6 +61,20 @@ class SparseDepthTransform:
     ``given`` sampler draws from; :class:`~geosparse.torch.FrameDataset` adds it for frames
     that have them). The returned dict is a copy with ``sparse`` (and ``reliability``, ``mask``) added in the
     type and layout of ``depth``; nothing else changes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geosparse import Intrinsics
+    >>> from geosparse.torch import SparseDepthTransform
+    >>> wall = np.full((24, 32), 2.0, np.float32)
+    >>> item = {"index": 0, "depth": wall, "intrinsics": Intrinsics(30, 30, 16, 12)}
+    >>> out = SparseDepthTransform(k=50, sampler="geometry", with_mask=True)(item)
+    >>> int((out["sparse"] > 0).sum()), int(out["mask"].sum()), float(out["sparse"].max())
+    (50, 50, 2.0)
+    >>> same = SparseDepthTransform(k=50, sampler="geometry")(item)  # the index seeds the draw
+    >>> bool((same["sparse"] == out["sparse"]).all())
+    True
     """
 
     def __init__(
