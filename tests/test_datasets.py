@@ -128,7 +128,7 @@ def _write_frame(folder: Path, depth_mm: np.ndarray, color_name="color.png", cam
 def test_rgbd_folder_camera_precedence(tmp_path):
     depth = np.full((12, 16), 2000, np.uint16)
     _write_frame(tmp_path / "a", depth, camera={"depth_scale": 1000, "intrinsics": [100, 100, 8, 6]})
-    # a folder named like a sample frame: 5000 units/m and the TUM camera (which is 640×480)
+    # a folder named like a sample frame has no camera of its own: its name means nothing
     _write_frame(tmp_path / "tum", np.full((480, 640), 10000, np.uint16), color_name="rgb.jpg")
     _write_frame(tmp_path / "b", depth)  # falls back to the options
     ds = open_dataset("rgbd-folder", path=tmp_path, intrinsics="50,50,8,6", scale=1000)
@@ -136,12 +136,24 @@ def test_rgbd_folder_camera_precedence(tmp_path):
     a, b, tum = ds
     assert a.intrinsics.fx == 100 and np.allclose(a.depth, 2.0)
     assert b.intrinsics.fx == 50 and np.allclose(b.depth, 2.0)
-    # explicit options come before the built-in table of the sample frames
     assert tum.intrinsics.fx == 50 and np.allclose(tum.depth, 10.0)
-    tum_default = open_dataset("rgbd-folder", path=tmp_path / "tum")[0]
-    assert tum_default.intrinsics == Intrinsics.preset("tum") and np.allclose(tum_default.depth, 2.0)
-    with pytest.raises(IntrinsicsError):
-        open_dataset("rgbd-folder", path=tmp_path / "b")[0]
+    for folder in ("tum", "b"):
+        with pytest.raises(IntrinsicsError):
+            open_dataset("rgbd-folder", path=tmp_path / folder)[0]
+
+
+def test_the_sample_frames_carry_their_cameras():
+    """The three real frames of ../shared/data/rgbd read with their own camera.json."""
+    root = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rgbd"
+    if not root.is_dir():
+        pytest.skip(f"real frames not found at {root}")
+    frames = {frame.id: frame for frame in open_dataset("rgbd-folder", path=root)}
+    assert sorted(frames) == ["nyu_raw", "sun", "tum"]
+    for name, preset in (("nyu_raw", "nyu-depth"), ("tum", "tum"), ("sun", "primesense")):
+        frame = frames[name]
+        assert frame.intrinsics == Intrinsics.preset(preset), name
+        valid = frame.depth[frame.depth > 0]
+        assert 0.3 < np.median(valid) < 6.0, (name, np.median(valid))  # metres: the scale is right
 
 
 def test_rgbd_folder_paired_directories(tmp_path):
