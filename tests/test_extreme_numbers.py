@@ -166,3 +166,30 @@ def test_train_config_checks_every_count_and_states_the_limit(tmp_path):
     ]:
         with pytest.raises(GeosparseError, match=match):
             TrainConfig(**{**base, **change})
+
+
+def test_time_limits_beyond_the_systems_timers_are_refused(frame, capsys):  # noqa: F811
+    from geosparse.limits import MAX_SECONDS
+
+    from .test_hostile_inputs import EVALUATE
+
+    for value in ("1e12", "inf", "0"):
+        refused(capsys, frame, *EVALUATE, "--unit-timeout", value, "--out", frame / "r", match="at most")
+    with pytest.raises(ConfigError, match=f"at most {MAX_SECONDS:.0f}"):
+        EvaluationConfig(dataset="synthetic", unit_timeout_s=1e12)
+    assert EvaluationConfig(dataset="synthetic", unit_timeout_s=MAX_SECONDS).unit_timeout_s == MAX_SECONDS
+
+
+def test_a_learned_downscale_beyond_the_frame_is_refused_not_allocated():
+    torch = pytest.importorskip("torch")
+    from geosparse.learn import DepthCompletionNet, ModelConfig, predict
+
+    model = DepthCompletionNet(ModelConfig(widths=(8,), refine=8)).eval()
+    rgb = np.zeros((48, 64, 3), np.uint8)
+    sparse = np.zeros((48, 64), np.float32)
+    sparse[::8, ::8] = 2.0
+    with torch.no_grad(), pytest.warns(UserWarning):
+        assert predict(model, rgb, sparse, downscale=64).shape == (48, 64)
+    for bad in (65, 10**9, 2.5):
+        with pytest.raises(ConfigError, match="downscale of a 64x48 frame must be an integer from 1 to 64"):
+            predict(model, rgb, sparse, downscale=bad)

@@ -49,7 +49,7 @@ from typing import Any
 
 from .errors import ConfigError, ExecutorError, GeosparseError
 from .executors import FrameJob, FrameTask
-from .limits import MAX_PROCESSES, check_count
+from .limits import MAX_PROCESSES, check_count, check_seconds
 from .ray_watchdog import TOKEN_VARIABLE
 
 try:
@@ -149,10 +149,7 @@ class RayExecutor:
         if not (math.isfinite(self.cpus_per_worker) and self.cpus_per_worker > 0):
             raise ConfigError(f"cpus per worker must be a finite number > 0, got {self.cpus_per_worker}")
         self.max_retries = check_count(self.max_retries, "max_retries", 0, MAX_PROCESSES)
-        if not (math.isfinite(self.start_timeout_s) and self.start_timeout_s > 0):
-            raise ConfigError(
-                f"start_timeout_s must be a finite number of seconds > 0, got {self.start_timeout_s}"
-            )
+        self.start_timeout_s = check_seconds(self.start_timeout_s, "start_timeout_s")
 
     @contextlib.contextmanager
     def start(self, job: FrameJob) -> Iterator[RaySession]:

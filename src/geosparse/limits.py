@@ -19,6 +19,8 @@ __all__ = [
     "MAX_SEED",
     "MAX_MINUTES",
     "MAX_PROCESSES",
+    "MAX_SECONDS",
+    "check_seconds",
     "MAX_RENDER_SIDE",
     "MAX_GENERATED_FRAMES",
     "check_count",
@@ -34,6 +36,9 @@ MAX_COUNT = 10**9
 MAX_SEED = 2**63 - 1
 #: The longest training: one year of minutes.
 MAX_MINUTES = 366 * 24 * 60
+#: The longest time limit in seconds (a unit's, a worker's start): one year. Beyond it the
+#: system's timers overflow.
+MAX_SECONDS = 366 * 24 * 3600.0
 #: The most worker processes or threads one command starts on one machine.
 MAX_PROCESSES = 4096
 #: The largest side (pixels) of a frame geosparse renders (synthetic scenes, training frames
@@ -74,6 +79,17 @@ def check_minutes(value, name: str = "minutes") -> float:
     except ConfigError:
         raise ConfigError(
             f"{name} must be a finite number of minutes above 0 and at most {MAX_MINUTES} "
+            f"(a year), got {_shown(value)}"
+        ) from None
+
+
+def check_seconds(value, name: str) -> float:
+    """A time limit: a finite number of seconds in (0, :data:`MAX_SECONDS`]."""
+    try:
+        return check_number(value, name, Range(0.0, MAX_SECONDS, open_low=True))
+    except ConfigError:
+        raise ConfigError(
+            f"{name} must be a finite number of seconds above 0 and at most {MAX_SECONDS:.0f} "
             f"(a year), got {_shown(value)}"
         ) from None
 

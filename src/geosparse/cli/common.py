@@ -10,7 +10,7 @@ from ..errors import ConfigError, InvalidDepthError
 from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS
 from ..intrinsics import Intrinsics
 from ..io import DEPTH_RANGES, PNG_DEFAULT_SCALE, depth_range, load_depth, load_rgb, takes_scale
-from ..limits import MAX_COUNT, MAX_SEED, check_count, check_minutes, check_seed_value
+from ..limits import MAX_COUNT, MAX_SEED, check_count, check_minutes, check_seconds, check_seed_value
 from ..outputs import OutputSet
 from ..validation import as_rgb
 
@@ -29,6 +29,7 @@ __all__ = [
     "counts",
     "seeds",
     "minutes",
+    "seconds",
     "frame_size",
     "command_outputs",
     "DEPTH_SUFFIXES",
@@ -207,6 +208,11 @@ def count(low: int = 1, high: int = MAX_COUNT):
 def minutes(text: str) -> float:
     """argparse type of a training time: finite minutes in (0, MAX_MINUTES]."""
     return _checked(text, lambda v: check_minutes(v, "value"), float)
+
+
+def seconds(text: str) -> float:
+    """argparse type of a time limit: finite seconds in (0, MAX_SECONDS]."""
+    return _checked(text, lambda v: check_seconds(v, "value"), float)
 
 
 def counts(text: str, what: str, low: int = 1, high: int = MAX_COUNT) -> list[int]:

@@ -15,7 +15,7 @@ import sys
 from ..errors import ConfigError
 from ..limits import MAX_COUNT, MAX_SEED, check_count
 from ..options import parse_value
-from .common import command_outputs, count, counts, seed, seeds
+from .common import command_outputs, count, counts, seconds, seed, seeds
 from .executor_options import add_executor_arguments, build_executor
 
 EXIT_UNITS_FAILED = 1
@@ -62,10 +62,10 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the error-against-K figures")
     p.add_argument(
         "--unit-timeout",
-        type=float,
+        type=seconds,
         metavar="SECONDS",
-        help="the longest a backend may take on one unit; a unit past it is recorded as failed "
-        "and the run goes on (default: no limit)",
+        help="the longest a backend may take on one unit, above 0 and at most a year; a unit past "
+        "it is recorded as failed and the run goes on (default: no limit)",
     )
     p.add_argument("--out", required=True, help="output folder (resumed when it holds results)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

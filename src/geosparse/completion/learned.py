@@ -17,7 +17,7 @@ from typing import Annotated, Literal, Unpack
 import numpy as np
 
 from ..errors import CheckpointError, ModelUnavailableError
-from ..limits import MAX_PROCESSES
+from ..limits import MAX_PROCESSES, MAX_RENDER_SIDE
 from ..options import Range, check_fields
 from .registry import Completion, check_inputs, register_backend
 
@@ -49,7 +49,7 @@ class LearnedOptions:
     checkpoint: str | Path | None = None
     device: Literal["cpu", "cuda"] = "cpu"
     threads: Annotated[int, Range(1, MAX_PROCESSES)] = 1
-    downscale: Annotated[int, Range(1)] | None = None
+    downscale: Annotated[int, Range(1, MAX_RENDER_SIDE)] | None = None
 
     def __post_init__(self):
         check_fields(self, "backend 'learned'")

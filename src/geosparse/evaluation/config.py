@@ -7,8 +7,8 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 from ..errors import ConfigError
-from ..limits import check_count, check_counts, check_seed_value
-from ..options import POSITIVE, check_number, format_spec, parse_spec
+from ..limits import check_count, check_counts, check_seconds, check_seed_value
+from ..options import format_spec, parse_spec
 
 __all__ = [
     "EvaluationConfig",
@@ -96,7 +96,7 @@ class EvaluationConfig:
         self.backends = tuple(canonical_spec(b) for b in self.backends)
         self.frames = None if self.frames is None else tuple(str(f) for f in self.frames)
         if self.unit_timeout_s is not None:
-            self.unit_timeout_s = check_number(self.unit_timeout_s, "unit_timeout_s", POSITIVE)
+            self.unit_timeout_s = check_seconds(self.unit_timeout_s, "unit_timeout_s")
         check_grid(
             {"ks": self.ks, "samplers": self.samplers, "backends": self.backends, "seeds": self.seeds},
             self.sample_from,

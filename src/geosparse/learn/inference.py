@@ -44,6 +44,7 @@ import torch.nn.functional as F
 from scipy import ndimage
 
 from ..errors import BackendOutputError, InvalidDepthError
+from ..limits import check_count
 from ..validation import as_depth, as_rgb
 from .inputs import frame_inputs, pad_frame
 from .model import DepthCompletionNet
@@ -196,7 +197,12 @@ def predict_distribution(
     if not (sparse > 0).any():
         raise InvalidDepthError("sparse depth has no point to complete from; sample at least one pixel")
     height, width = sparse.shape
-    factor = working_downscale(height, width) if downscale is None else int(downscale)
+    # a factor beyond the frame's longer side would pad it to that size: refused, not allocated
+    factor = (
+        working_downscale(height, width)
+        if downscale is None
+        else check_count(downscale, f"downscale of a {width}x{height} frame", 1, max(height, width))
+    )
     values = sparse[sparse > 0]
     for message in input_warnings(height, width, int(values.size), factor):
         warnings.warn(message, UserWarning, stacklevel=2)
