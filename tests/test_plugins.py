@@ -123,6 +123,8 @@ def test_a_registry_checks_options_by_signature_and_lists_names():
         UnknownNameError, match="^unknown test thing 'c'; choose one of a, b, or name your own"
     ):
         things.check("c")
+    with pytest.raises(UnknownNameError, match="^test thing names are strings, got None; choose one of a, b"):
+        things.member(None)
     with pytest.raises(TypeError, match="registrations take no"):
         things.register("d", colour2="x")(make_a)
 

@@ -161,6 +161,10 @@ class Registry:
         Raises :class:`~geosparse.errors.UnknownNameError` for a name nobody registered and
         :class:`PluginError` for one that cannot be loaded.
         """
+        if not isinstance(name, str):
+            raise UnknownNameError(
+                f"{self.title} names are strings, got {name!r}; choose one of {self.describe()}"
+            )
         if name in self._members:
             return self._members[name]
         if name in self._lazy:  # resolved on every use: its module's import is cached by Python itself

@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 
 from ..datasets import dataset_factory
-from ..errors import ConfigError, UnknownNameError
+from ..errors import ConfigError, PluginError, UnknownNameError
 
 __all__ = ["read_settings", "resolved_dataset_options", "changed_settings"]
 
@@ -43,7 +43,7 @@ def resolved_dataset_options(dataset, options: dict) -> dict:
     """``options`` with the plain (JSON scalar) defaults of the reader's other parameters added."""
     try:
         factory = dataset_factory(dataset)
-    except (UnknownNameError, TypeError):
+    except (UnknownNameError, PluginError, TypeError):  # what the dataset check reports on its own
         return dict(options)
     try:
         parameters = inspect.signature(factory).parameters.values()
