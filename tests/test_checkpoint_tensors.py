@@ -150,3 +150,45 @@ def test_a_save_killed_half_way_leaves_the_previous_checkpoint(tmp_path, monkeyp
     with pytest.raises(KeyboardInterrupt):
         save_checkpoint(tmp_path / "new.safetensors", other)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.safetensors"]
+
+
+def test_a_training_checkpoint_round_trips_the_optimizer_and_its_state(tmp_path):
+    model, _ = _saved(tmp_path)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    inputs = {
+        "rgb": torch.full((1, 3, 16, 16), 0.5),
+        "sparse": torch.zeros(1, 1, 16, 16),
+        "prefill": torch.full((1, 1, 16, 16), 2.0),
+        "distance": torch.ones(1, 1, 16, 16),
+    }
+    inputs["sparse"][0, 0, 3, 4] = 2.0
+    model(**inputs).mean().backward()
+    optimizer.step()
+    path = save_checkpoint(
+        tmp_path / "t.safetensors",
+        model,
+        optimizer=optimizer,
+        train_state={"step": 7, "rng": [1, 2]},
+        intervals={"68": 0.9, "95": 2.5},
+        training={"command": "train"},
+    )
+    checkpoint = read_checkpoint(path)
+    assert checkpoint.train_state == {"step": 7, "rng": [1, 2]}
+    assert checkpoint.metadata["intervals"] == {"68": 0.9, "95": 2.5}
+    assert checkpoint.metadata["training"] == {"command": "train"}
+    groups = json.loads(json.dumps(optimizer.state_dict()["param_groups"]))  # tuples become lists
+    assert checkpoint.metadata["optimizer_param_groups"] == groups
+    state = optimizer.state_dict()["state"]
+    expected = {
+        f"{i}.{name}": torch.as_tensor(v) for i, values in state.items() for name, v in values.items()
+    }
+    assert set(checkpoint.optimizer_tensors) == set(expected) and expected
+    for name, tensor in expected.items():
+        assert torch.equal(checkpoint.optimizer_tensors[name], tensor), name
+    for name, tensor in model.state_dict().items():
+        assert torch.equal(checkpoint.model_tensors[name], tensor), name
+    built = checkpoint.build_model()
+    assert not built.training and checkpoint.model_config == TINY
+    with torch.no_grad():
+        assert torch.equal(built(**inputs), model.eval()(**inputs))
+    assert read_checkpoint(_saved(tmp_path)[1]).train_state is None
