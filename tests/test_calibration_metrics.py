@@ -319,3 +319,57 @@ def test_a_backend_without_intervals_keeps_its_record_and_the_report_copes(tmp_p
     )
     # a backend without intervals keeps its columns: no column of "–" for fields it never has
     assert "| delta1 | coverage | n_bounded |" in nearest and "cover68" not in nearest
+
+
+# ----------------------------------------------------------------------------- pinned by hand
+def test_ause_rounding_tolerance_scales_with_the_errors():
+    # the rounding case above with errors 1024× larger: the raw gap grows with them, and so
+    # must the tolerance that calls it 0
+    error, uncertainty = 1024 * np.array([0.1, 0.2, 0.3, 0.7, 0.6]), np.array([0.0, 1.0, 3.0, 4.0, 2.0])
+    curve, oracle = sparsification_curves(error, uncertainty, np.arange(3) / 3)
+    assert -1e-12 < (curve - oracle).min() < -1e-15
+    assert ause(error, uncertainty, steps=3) == 0.0
+
+
+@pytest.mark.parametrize("steps", [True, 2.0, 0, -1, "3"])
+def test_ause_steps_must_be_a_whole_number(steps):
+    with pytest.raises(ConfigError, match="whole number of steps"):
+        ause(np.array([0.1, 0.2]), np.array([1.0, 2.0]), steps=steps)
+
+
+def test_calibration_mask_default_and_given_both_drop_invalid_truth():
+    # GT below 1 m is valid; GT 0 is not, with or without a mask
+    gt = np.array([[0.5, 0.75, 0.0], [0.25, 0.5, 0.5]])
+    pred = gt + np.array([[0.125, -0.25, 3.0], [0.0, 0.5, -0.0625]])
+    hw68 = np.full(gt.shape, 0.125)
+    expected_cover = 3 / 5  # |e| ≤ 0.125: 0.125, 0.0, 0.0625
+    assert calibration_metrics(pred, gt, hw68)["cover68"] == pytest.approx(expected_cover)
+    full = np.ones(gt.shape, bool)
+    assert calibration_metrics(pred, gt, hw68, None, full)["cover68"] == pytest.approx(expected_cover)
+    as_int = np.array([[1, 1, 1], [1, 0, 1]])
+    assert calibration_metrics(pred, gt, hw68, None, as_int) == calibration_metrics(
+        pred, gt, hw68, None, as_int.astype(bool)
+    )
+    assert calibration_metrics(pred, gt, hw68, None, as_int)["cover68"] == pytest.approx(3 / 4)
+
+
+def test_calibration_shape_errors_name_the_array():
+    gt = np.full((2, 3), 2.0)
+    with pytest.raises(ShapeMismatchError, match="prediction"):
+        calibration_metrics(gt[:, :2], gt, gt)
+    with pytest.raises(ShapeMismatchError, match="cover95"):
+        calibration_metrics(gt, gt, gt, gt[:1])
+
+
+@pytest.mark.parametrize(
+    "top, bottom, named", [(0.0, 0.5, "top"), (1.5, 0.5, "top"), (0.1, 0.0, "bottom"), (0.1, 2.0, "bottom")]
+)
+def test_uncertainty_ratio_shares_out_of_range_name_the_share(top, bottom, named):
+    with pytest.raises(ConfigError, match=f"^{named} must be a fraction"):
+        uncertainty_mae_ratio(np.array([0.1, 0.2]), np.array([1.0, 2.0]), top=top, bottom=bottom)
+
+
+def test_a_fraction_just_below_one_keeps_one_pixel():
+    error = np.array([0.5, -0.25, 1.0, 0.125])
+    curve, oracle = sparsification_curves(error, np.arange(4.0), [np.nextafter(1.0, 0.0)])
+    assert curve[0] == 0.5 and oracle[0] == 0.125  # the least uncertain / the smallest error is kept

@@ -238,3 +238,156 @@ def test_records_hold_the_edge_fields(tmp_path):
     assert step["mae_off_band"] == 0.0
     # the flat truth has no edge: every field is null in the record, not missing
     assert all(name in flat and flat[name] is None for name in EDGE_NAMES)
+
+
+# ----------------------------------------------------------------------------- thresholds and directions
+def _step_slope() -> float:
+    """Largest gradient (units per pixel) of a unit step smoothed by the detector's Gaussian: a
+    sampled, normalised kernel of radius round(4σ) and a central difference, written out here."""
+    sigma = math.sqrt(2.0)
+    x = np.arange(-6, 7)
+    kernel = np.exp(-(x**2) / (2 * sigma**2))
+    kernel /= kernel.sum()
+    row = np.r_[np.zeros(30), np.ones(30)]
+    smooth = np.convolve(np.pad(row, 6, mode="edge"), kernel, "valid")
+    return float(np.max(smooth[2:] - smooth[:-2]) / 2)
+
+
+def _step_image(heights) -> np.ndarray:
+    """(len(heights), 60) image: 0 left of column 30, ``heights[r]`` from there on in row r."""
+    image = np.zeros((len(heights), 60))
+    image[:, 30:] = np.asarray(heights, dtype=float)[:, None]
+    return image
+
+
+def test_canny_thresholds_are_slopes_per_pixel():
+    from geosparse.evaluation.edges import CANNY_HIGH, CANNY_LOW
+
+    assert (CANNY_LOW, CANNY_HIGH) == (0.1 / 8, 0.2 / 8)
+    slope = _step_slope()
+    above, below = 1.02 * CANNY_HIGH / slope, 0.98 * CANNY_HIGH / slope
+    edges = canny_edges(_step_image([above] * 20))
+    assert edges.sum() == 20 and (edges.sum(axis=1) == 1).all()
+    assert not canny_edges(_step_image([below] * 20)).any(), "a weak edge alone is dropped"
+    assert not canny_edges(_step_image([0.7 * CANNY_HIGH / slope] * 20)).any()
+
+
+def test_hysteresis_keeps_weak_edges_connected_to_strong_ones_eight_connected():
+    from geosparse.evaluation.edges import CANNY_HIGH, CANNY_LOW
+
+    slope = _step_slope()
+    strong = 1.5 * CANNY_HIGH / slope
+    # the weak half's edge lies one column to the left of the strong half's: they touch diagonally
+    # (a weak part just above low is cut off at the seam, where the magnitude dips below low)
+    for weak, kept in ((0.7 * CANNY_HIGH / slope, True), (0.98 * CANNY_LOW / slope, False)):
+        edges = canny_edges(_step_image([strong] * 20 + [weak] * 20))
+        assert edges[:20].sum(axis=1).min() >= 1
+        if kept:
+            assert (edges[20:].sum(axis=1) >= 1).all(), weak
+            assert edges[27:].any() and not edges[27:, 30].any()  # the weak edge, a column over
+        else:
+            assert not edges[22:].any(), weak
+
+
+@pytest.mark.parametrize(
+    "name, step, on_edge",
+    [
+        ("vertical", lambda r, c: c >= 15, lambda r, c: c == 14),
+        ("horizontal", lambda r, c: r >= 15, lambda r, c: r == 14),
+        ("diagonal", lambda r, c: r + c >= 30, lambda r, c: (r + c == 29) | (r + c == 30)),
+        ("anti-diagonal", lambda r, c: r - c >= 0, lambda r, c: (r - c == -1) | (r - c == 0)),
+    ],
+)
+def test_edges_of_steps_in_the_four_directions(name, step, on_edge):
+    # non-maximum suppression compares along the gradient's direction bin: a step in any of the
+    # four directions gives a line (two pixels wide on the diagonals: there the neighbours along
+    # the gradient are two diagonals apart)
+    rows, cols = np.mgrid[0:30, 0:30]
+    edges = canny_edges(step(rows, cols).astype(float))
+    inner = (slice(6, 24), slice(6, 24))  # away from the border
+    np.testing.assert_array_equal(edges[inner], on_edge(rows, cols)[inner], err_msg=name)
+
+
+def test_boundary_errors_at_exactly_theta_and_beyond():
+    gt = steps(50, at=(10,))  # edge column 9
+    # a second predicted step whose edge (column 19) is exactly θ = 10 px away: not counted
+    pred = steps(50, at=(10, 20), values=(1.0, 2.0, 3.0))
+    assert depth_boundary_errors(pred, gt, np.ones(gt.shape, bool))[0] == 0.0
+    # predicted edges, all of them θ or more away: θ
+    far = steps(50, at=(30,))
+    assert depth_boundary_errors(far, gt, np.ones(gt.shape, bool)) == (10.0, 10.0)
+
+
+def test_a_truth_with_a_range_but_no_edge_has_no_boundary_errors():
+    ramp = np.tile(1.0 + np.arange(100) / 100.0, (12, 1))  # slope 0.01 of its range a pixel < low
+    assert not canny_edges(normalise_depth(ramp, ramp, np.ones(ramp.shape, bool))).any()
+    assert all(
+        math.isnan(v) for v in depth_boundary_errors(steps(100, at=(50,)), ramp, np.ones(ramp.shape, bool))
+    )
+
+
+def test_integer_masks_are_masks():
+    gt, pred = steps(40), steps(40, at=(23,))
+    mask = FULL.copy()
+    mask[:, 32:] = False
+    mask[0] = False
+    as_int = mask.astype(np.int64)
+    assert depth_boundary_errors(pred, gt, as_int) == depth_boundary_errors(pred, gt, mask)
+    assert band_errors(pred, gt, as_int) == band_errors(pred, gt, mask)
+    assert edge_metrics(pred, gt, as_int) == edge_metrics(pred, gt, mask)
+
+
+def test_edge_metrics_checks_the_mask_shape_and_drops_invalid_truth():
+    from geosparse.errors import ShapeMismatchError
+
+    gt = steps(40)
+    with pytest.raises(ShapeMismatchError):
+        edge_metrics(gt, gt, np.ones((12, 39), bool))
+    with pytest.raises(ShapeMismatchError):
+        edge_metrics(gt[:, :39], gt, FULL)
+    # a mask that leaves the step out: no true edge, whatever the truth holds outside it
+    left = FULL.copy()
+    left[:, 15:] = False
+    assert all(math.isnan(v) for v in edge_metrics(steps(40, at=(23,)), gt, left).values())
+    # GT 0 inside the mask is not counted: the same fields as with those pixels masked out
+    holes = gt.copy()
+    holes[:, 30:] = 0.0
+    pred = steps(40, at=(22,))
+    pred[:, 30:] = 7.0
+    expected = edge_metrics(pred, holes, holes > 0)
+    assert edge_metrics(pred, holes, FULL) == expected
+    assert not math.isnan(expected["eps_acc"]) and expected["mae_off_band"] == 0.0
+
+
+def test_discontinuities_in_both_directions_and_at_the_threshold():
+    gt = np.full((6, 6), 2.0)
+    gt[4:, :] = 3.0  # a horizontal step between rows 3 and 4
+    gt[:, 5] = 4.0  # and a vertical one between columns 4 and 5
+    expected = np.zeros((6, 6), bool)
+    expected[3:5, :] = True
+    expected[:, 4:6] = True
+    np.testing.assert_array_equal(discontinuities(gt, np.ones((6, 6), bool)), expected)
+    # exactly at the threshold is no discontinuity (binary fractions: no rounding)
+    pair = np.array([[1.0, 1.0625]])
+    assert not discontinuities(pair, np.ones((1, 2), bool), threshold=0.0625).any()
+    assert discontinuities(pair, np.ones((1, 2), bool), threshold=0.0624).all()
+
+
+def test_band_errors_take_their_threshold_and_radius():
+    gt = steps(40, height=10)
+    pred = gt + 0.1
+    mask = np.ones(gt.shape, bool)
+    nan_fields = band_errors(pred, gt, mask, threshold=1.5)  # the 100 % step is below 150 %
+    assert set(nan_fields) == set(EDGE_NAMES[2:]) and all(math.isnan(v) for v in nan_fields.values())
+    pred[:, 17] = 5.0  # 2 px from the discontinuity pixel 19: inside a band of 3, outside one of 1
+    wide, narrow = band_errors(pred, gt, mask), band_errors(pred, gt, mask, radius=1.0)
+    assert wide["mae_edge_band"] == pytest.approx((7 * 0.1 + 4.0) / 8)  # columns 16..23 (col 17: 4 m)
+    assert narrow["mae_edge_band"] == pytest.approx(0.1)  # columns 18..21
+    assert narrow["mae_off_band"] == pytest.approx((35 * 0.1 + 4.0) / 36)
+
+
+def test_a_band_over_the_whole_mask_leaves_no_off_band_pixel():
+    gt = steps(6, height=6, at=(3,))
+    fields = band_errors(gt + 0.25, gt, np.ones(gt.shape, bool))
+    assert fields["mae_edge_band"] == pytest.approx(0.25) and fields["rmse_edge_band"] == pytest.approx(0.25)
+    assert math.isnan(fields["mae_off_band"]) and math.isnan(fields["rmse_off_band"])

@@ -101,3 +101,17 @@ def test_metrics_are_computed_in_float64_for_float32_maps():
     assert m["mae"] == pytest.approx(p - g, rel=1e-9)
     e = sample_error(pred.ravel(), gt.ravel())
     assert e["input_mae"] == pytest.approx(p - g, rel=1e-9)
+
+
+def test_coverage_distance_refuses_no_samples_and_unpaired_coordinates():
+    from geosparse.errors import ConfigError
+    from geosparse.evaluation.metrics import coverage_distance
+
+    valid = np.ones((4, 5), bool)
+    assert coverage_distance(valid, [0], [0]) == pytest.approx(
+        np.mean([np.hypot(r, c) for r in range(4) for c in range(5)])
+    )
+    assert coverage_distance(valid, [1.0, 3.0], [2.0, 4.0]) == coverage_distance(valid, [1, 3], [2, 4])
+    for rows, cols in (([], []), ([0, 1], [0]), ([0], [0, 1])):
+        with pytest.raises(ConfigError, match="at least one sample"):
+            coverage_distance(valid, rows, cols)
