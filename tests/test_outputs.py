@@ -250,3 +250,51 @@ def test_an_output_that_is_a_symlink_is_replaced_not_written_through(tmp_path):
         staged[out].write_text("new")
     assert not (tmp_path / "out.txt").is_symlink() and (tmp_path / "out.txt").read_text() == "new"
     assert (tmp_path / "elsewhere.txt").read_text() == "someone else's"
+
+
+def test_io_errors_inside_a_folder_output_name_that_folder(tmp_path):
+    # an error about a file inside a folder output (not a staged file) is that folder's; one
+    # beside a file output is that file's
+    outputs = OutputSet()
+    single = outputs.file(tmp_path / "one" / "s.npy", "--out")
+    folder = outputs.folder(tmp_path / "runs", "--out-dir")
+    assert outputs.outputs == (single, folder)
+    outputs.check()
+    with pytest.raises(OutputPathError, match=r"cannot write --out-dir .*runs: No space left.*kept\)$"):
+        with outputs.commit() as staged:
+            staged[folder]
+            raise OSError(28, "No space left", str(tmp_path / "runs" / "figures" / "a.png"))
+    with pytest.raises(OutputPathError, match=r"cannot write --out .*s\.npy: No space left on device$"):
+        with outputs.commit() as staged:
+            staged[single]
+            raise OSError(28, "No space left on device", str(tmp_path / "one" / ".cache"))
+    # a file next to the folder output is not in it
+    with pytest.raises(OSError) as info, outputs.commit():
+        raise OSError(28, "No space left", str(tmp_path / "runs-other" / "x"))
+    assert not isinstance(info.value, OutputPathError)
+
+
+def test_a_failed_rename_brings_back_an_output_that_was_a_symlink(tmp_path, monkeypatch):
+    # the backup of a target that is a symlink is a link to the symlink itself, not to its target
+    (tmp_path / "elsewhere.txt").write_text("someone else's")
+    (tmp_path / "a.txt").symlink_to(tmp_path / "elsewhere.txt")
+    outputs = OutputSet()
+    first = outputs.file(tmp_path / "a.txt", "--out")
+    second = outputs.file(tmp_path / "b.txt", "--other")
+    outputs.check()
+    real = os.replace
+
+    def failing(src, dst, *args, **kwargs):
+        if Path(dst).name == "b.txt":
+            raise OSError(28, "No space left", str(dst))
+        return real(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(outputs_module.os, "replace", failing)
+    with pytest.raises(OutputPathError), outputs.commit() as staged:
+        staged[first].write_text("new a")
+        staged[second].write_text("new b")
+    monkeypatch.undo()
+    assert (tmp_path / "a.txt").is_symlink() and os.readlink(tmp_path / "a.txt") == str(
+        tmp_path / "elsewhere.txt"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "elsewhere.txt"]

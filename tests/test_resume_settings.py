@@ -165,3 +165,37 @@ def test_cli_resume_with_the_default_protocol_spelled_out(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and "protocol" in err
     assert (out / "results.jsonl").read_text() == records
+
+
+def test_settings_without_options_a_changed_reader_and_non_json_values():
+    # a config.json without dataset_options (an older run) against one with them
+    assert changed_settings({"dataset": "x"}, {"dataset": "x", "dataset_options": {}}, FIXED_SETTINGS) == [
+        "dataset_options: was None, now {}"
+    ]
+    # the reader and its options changed together: both are listed
+    stored = {"dataset": "tiny-protocols", "dataset_options": {"protocol": "sensor"}}
+    wanted = {"dataset": "no-such-reader", "dataset_options": {}}
+    assert changed_settings(stored, wanted, ("dataset", "dataset_options")) == [
+        "dataset: was 'tiny-protocols', now 'no-such-reader'",
+        "dataset_options.protocol: was 'sensor', now None",
+        "dataset_options.tilt: was 0.01, now None",
+        "dataset_options.width: was 24, now None",
+    ]
+    # values that JSON cannot hold are compared as config.json holds them: as text
+    from pathlib import Path
+
+    assert changed_settings(_settings(camera="a/b"), _settings(camera=Path("a/b")), FIXED_SETTINGS) == []
+
+
+# a builtin has no signature that inspect can read
+register_dataset("no-signature")(dict)
+
+
+def test_a_reader_without_a_readable_signature_keeps_its_options_as_given():
+    import inspect
+
+    from geosparse.datasets import dataset_factory
+
+    with pytest.raises((TypeError, ValueError)):
+        inspect.signature(dataset_factory("no-signature"))
+    assert resolved_dataset_options("no-signature", {"a": 1}) == {"a": 1}
