@@ -17,7 +17,7 @@ from geosparse.evaluation.resume import changed_settings, read_settings, resolve
 
 
 @register_dataset("tiny-protocols")
-def _tiny(protocol: str = "gt", width: int = 24, tilt: float = 0.01, camera=(20.0, 20.0), **extra):
+def _tiny(protocol: str = "gt", width: int = 24, tilt: float = 0.01, camera: tuple = (20.0, 20.0)):
     """Two planes; ``protocol`` only changes the frame ids' suffix (enough for the runner)."""
     if protocol not in ("gt", "sensor"):
         raise ConfigError(f"protocol must be gt or sensor, got {protocol!r}")
@@ -69,10 +69,12 @@ def test_a_default_spelled_out_or_left_out_is_the_same_setting(stored, wanted):
         ({}, {"protocol": "sensor"}, "dataset_options.protocol: was 'gt', now 'sensor'"),
         ({"protocol": "sensor"}, {}, "dataset_options.protocol: was 'sensor', now 'gt'"),
         ({}, {"width": 32}, "dataset_options.width: was 24, now 32"),
-        # options that only one run names (a keyword the reader passes on, a non-scalar default)
+        # options that only one run names (not written out: a default that is no JSON scalar, a
+        # key the reader does not know)
+        ({}, {"camera": [30.0, 30.0]}, "dataset_options.camera: was None, now [30.0, 30.0]"),
+        ({"camera": [30.0, 30.0]}, {}, "dataset_options.camera: was [30.0, 30.0], now None"),
         ({}, {"shade": 2}, "dataset_options.shade: was None, now 2"),
         ({"shade": 2}, {}, "dataset_options.shade: was 2, now None"),
-        ({}, {"camera": [30.0, 30.0]}, "dataset_options.camera: was None, now [30.0, 30.0]"),
     ],
 )
 def test_a_changed_or_new_option_is_a_change(stored, wanted, change):
@@ -127,7 +129,7 @@ def test_a_run_resumes_with_the_default_spelled_out_and_refuses_a_new_option(tmp
     assert (tmp_path / "results.jsonl").read_text() == records
     for options, named in (
         ({"protocol": "sensor"}, "dataset_options.protocol"),
-        ({"shade": 2}, "dataset_options.shade"),
+        ({"camera": (30.0, 30.0)}, "dataset_options.camera"),  # an option only the new run has
     ):
         with pytest.raises(ConfigError, match=named):
             run_evaluation(_config(**options), tmp_path)
@@ -187,15 +189,12 @@ def test_settings_without_options_a_changed_reader_and_non_json_values():
     assert changed_settings(_settings(camera="a/b"), _settings(camera=Path("a/b")), FIXED_SETTINGS) == []
 
 
-# a builtin has no signature that inspect can read
-register_dataset("no-signature")(dict)
-
-
-def test_a_reader_without_a_readable_signature_keeps_its_options_as_given():
+def test_a_reader_without_a_readable_signature_keeps_its_options_as_given(monkeypatch):
     import inspect
 
-    from geosparse.datasets import dataset_factory
+    from geosparse.evaluation import resume
 
     with pytest.raises((TypeError, ValueError)):
-        inspect.signature(dataset_factory("no-signature"))
-    assert resolved_dataset_options("no-signature", {"a": 1}) == {"a": 1}
+        inspect.signature(dict)  # a builtin: no signature that inspect can read
+    monkeypatch.setattr(resume, "dataset_factory", lambda name: dict)
+    assert resolved_dataset_options("any", {"a": 1}) == {"a": 1}
