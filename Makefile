@@ -7,7 +7,11 @@ EXTRAS := test,torch,marigold,ray,pandas
 BENCH_STAMP := $(VENV)/.installed-bench
 MUTATE_STAMP := $(VENV)/.installed-mutate
 
-.PHONY: venv test lint demo bench mutate clean
+# The lowest and the highest Python versions that pyproject.toml declares (its classifiers).
+PYTHON_OLDEST ?= 3.10
+PYTHON_NEWEST ?= 3.13
+
+.PHONY: venv test test-oldest test-newest lint demo bench mutate clean
 
 venv: $(STAMP)
 
@@ -21,6 +25,13 @@ test: venv
 	$(BIN)/ruff format --check --no-cache src tests benchmarks examples scripts
 	$(BIN)/ruff check --no-cache src tests benchmarks examples scripts
 	$(BIN)/python -m pytest -q
+
+# A fresh venv on that Python, the package without extras, the core tests (scripts/test_python.sh).
+test-oldest:
+	scripts/test_python.sh $(PYTHON_OLDEST) .venv-oldest $(SKIP_MISSING)
+
+test-newest:
+	scripts/test_python.sh $(PYTHON_NEWEST) .venv-newest $(SKIP_MISSING)
 
 lint: venv
 	$(BIN)/ruff format --check --no-cache src tests benchmarks examples scripts
@@ -46,4 +57,4 @@ mutate: $(MUTATE_STAMP)
 	$(BIN)/python scripts/mutate.py $(MUTATE_ARGS)
 
 clean:
-	rm -rf $(VENV) demo-output bench-output
+	rm -rf $(VENV) .venv-oldest .venv-newest demo-output bench-output

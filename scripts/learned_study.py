@@ -293,10 +293,10 @@ def plot_mismatch(summaries: dict, out: Path, path: Path) -> None:
             ax.text(c, r, f"{value:.0f}%", ha="center", va="center", color="white", fontsize=8)
         ax.set_xticks(range(len(TEST_SAMPLERS)), TEST_SAMPLERS, fontsize=7, rotation=25, ha="right")
         ax.set_yticks(range(len(rows)), rows, fontsize=8)
-        ax.set_title(f"{name}: MAE above the best model [%]", fontsize=9)
+        ax.set_title(f"{name}: MAE above the best model (%)", fontsize=9)
         ax.set_xlabel("test sampler")
-        fig.colorbar(image, ax=ax, shrink=0.8)
-    fig.tight_layout()
+        ax.set_ylabel("training sampler")
+        fig.colorbar(image, ax=ax, shrink=0.8, label="MAE above the best model (%)")
     save_figure(fig, path)
 
 

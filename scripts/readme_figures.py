@@ -10,7 +10,7 @@ from pathlib import Path
 
 import geosparse as gs
 from geosparse.io import load_depth, load_rgb
-from geosparse.samplers import RECOMMENDED_SAMPLER
+from geosparse.samplers import DEFAULT_SAMPLER
 from geosparse.viz import save_sampler_comparison_png
 
 RGBD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rgbd"
@@ -31,7 +31,7 @@ def main() -> None:
         samplers = {
             "uniform": "uniform",
             "geometry (the paper)": "geometry",
-            "weighted poisson-disk (recommended)": RECOMMENDED_SAMPLER,
+            "weighted poisson-disk (recommended)": DEFAULT_SAMPLER,
         }
         samples = {
             label: gs.sample(depth, args.k, sampler=spec, intrinsics=intr, normals=normals, seed=0)

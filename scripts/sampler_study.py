@@ -162,10 +162,11 @@ def plot(summaries: dict, path: Path) -> None:
             if off_scale:
                 title += "\n(off scale: " + ", ".join(off_scale) + ")"
             ax.set_title(title, fontsize=9)
-            ax.set_xlabel("K")
-            ax.set_ylabel("MAE change vs uniform [%]")
-    fig.axes[0].legend(fontsize=7, loc="best")
-    fig.tight_layout()
+            ax.set_xlabel("K (sparse points)")
+            ax.set_ylabel("MAE change vs uniform (%)")
+    # one legend for every panel, under them (never over the data); constrained layout
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=7, frameon=False)
     save_figure(fig, path)
 
 

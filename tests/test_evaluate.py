@@ -80,7 +80,10 @@ def test_records_cover_the_grid_and_report_is_written(tmp_path):
     figures = sorted(p.name for p in (tmp_path / "figures").iterdir())
     assert "error_vs_k_linear.png" in figures and "qualitative_f0_nearest_k10.png" in figures
     md = (tmp_path / "summary.md").read_text()
-    assert "| K | uniform MAE | uniform RMSE | geometry MAE | geometry RMSE |" in md and "Wilcoxon" in md
+    assert (
+        "| K | uniform MAE (m) | uniform RMSE (m) | geometry MAE (m) | geometry RMSE (m) |" in md
+        and "Wilcoxon" in md
+    )
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["units"]["in_grid"] == 48
     # every stage of every unit is timed; run.json sums them up per backend

@@ -656,7 +656,9 @@ def test_10_a_decompression_bomb_is_refused_naming_its_size(frame, capsys, monke
 
 # ----------------------------------------------------------------------------- 11
 def test_11_an_evaluation_where_every_unit_fails_still_reports(frame, capsys):
-    code, out, err = cli(capsys, *EVALUATE, "--k", 100000, "--out", frame / "run")
+    # --k repeats (it adds a K), so the grid's K is replaced rather than given twice
+    too_many = [100000 if a == "10" else a for a in EVALUATE]
+    code, out, err = cli(capsys, *too_many, "--out", frame / "run")
     assert code == 1 and err.strip().splitlines() == [
         f"error: 2 units failed; see {frame / 'run'}/summary.md"
     ]

@@ -544,7 +544,10 @@ def test_train_cli_runs_resumes_and_stops_on_ctrl_c(tmp_path, capsys, monkeypatc
     printed = capsys.readouterr().out
     assert "trained 4 steps (resumed at step 3)" in printed and "best.safetensors" in printed
     rows = (out / "train.csv").read_text().splitlines()
-    assert rows[0].startswith("step,epoch,loss,val_mae") and [r.split(",")[0] for r in rows[1:]] == ["2", "4"]
+    # a run of 4 steps logs every step (enough rows for a curve: log_every_steps)
+    assert rows[0].startswith("step,epoch,loss,val_mae") and [r.split(",")[0] for r in rows[1:]] == list(
+        "1234"
+    )
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "finished" and run["steps_done"] == 4 and math.isfinite(run["best_val_mae"])
     assert run["resumed_from_step"] == 3

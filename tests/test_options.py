@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Literal, TypedDict, Unpack
+from typing import Annotated, Literal, TypedDict
 
 import numpy as np
 import pytest
 
 import geosparse as gs
+from geosparse.compat import Unpack
 from geosparse.completion import get_backend
 from geosparse.errors import ConfigError
 from geosparse.geometry import NormalOptions

@@ -300,12 +300,14 @@ def test_geometry_sampler_default_is_unchanged_and_takes_terms():
     depth, intr = wavy_scene()
     normals = estimate_normals(depth, intr)
     # with the normals given the draws come from the urn over the whole map, index for index
-    plain = sample(depth, 20, intrinsics=intr, normals=normals, seed=5)
+    plain = sample(depth, 20, sampler="geometry", intrinsics=intr, normals=normals, seed=5)
     score = angle_score(normals, DEFAULT_BETA)
     reference = weighted_without_replacement(score.ravel(), 20, np.random.default_rng(5))
     np.testing.assert_array_equal(plain.rows * depth.shape[1] + plain.cols, reference)
     np.testing.assert_array_equal(plain.weights, score)
-    np.testing.assert_array_equal(sample(depth, 20, intrinsics=intr, seed=5).weights, score)
+    np.testing.assert_array_equal(
+        sample(depth, 20, sampler="geometry", intrinsics=intr, seed=5).weights, score
+    )
 
     labels = np.full(depth.shape, 22)
     labels[:, :5] = 9

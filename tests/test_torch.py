@@ -372,8 +372,8 @@ def test_too_many_samples_raise():
     assert gt.sample(batch, 6, sampler="uniform").k == 6
     available = int((gt.reliability(batch[:1], intr) > 0).sum())
     with pytest.raises(NotEnoughPixelsError):
-        gt.sample(batch[:1], available + 1, intrinsics=intr)
-    assert gt.sample(batch[:1], available, intrinsics=intr).mask.sum() == available
+        gt.sample(batch[:1], available + 1, sampler="geometry", intrinsics=intr)
+    assert gt.sample(batch[:1], available, sampler="geometry", intrinsics=intr).mask.sum() == available
 
 
 @pytest.mark.parametrize(

@@ -100,7 +100,9 @@ def test_transform_matches_the_numpy_sampler_with_the_documented_stream():
     transform.set_epoch(4)
     rng = np.random.default_rng(np.random.SeedSequence((11, 4, 0)))
     k = int(rng.integers(30, 30, endpoint=True))
-    expected = gs.sample(frame.depth, k, intrinsics=frame.intrinsics, rng=rng, beta=3).depth
+    expected = gs.sample(
+        frame.depth, k, sampler="geometry", intrinsics=frame.intrinsics, rng=rng, beta=3
+    ).depth
     np.testing.assert_array_equal(transform(item)["sparse"][0].numpy(), expected)
 
 

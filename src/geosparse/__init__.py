@@ -27,7 +27,7 @@ from .errors import (
 )
 from .geometry import SurfaceNormals, backproject, estimate_normals, reliability
 from .intrinsics import PRESETS, Intrinsics
-from .samplers import SparseSample, available_samplers, register_sampler, sample
+from .samplers import DEFAULT_SAMPLER, SparseSample, available_samplers, register_sampler, sample
 
 __version__ = "0.1.0"
 
@@ -58,6 +58,7 @@ __all__ = [
     "SurfaceNormals",
     "reliability",
     "sample",
+    "DEFAULT_SAMPLER",
     "SparseSample",
     "register_sampler",
     "available_samplers",

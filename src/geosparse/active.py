@@ -34,11 +34,12 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Annotated, Literal, Unpack
+from typing import Annotated, Literal
 
 import numba
 import numpy as np
 
+from .compat import Unpack
 from .completion import CompletionBackend, check_backend_spec, complete_with_uncertainty, get_backend
 from .errors import ConfigError
 from .geometry import ReliabilityOptions

@@ -170,13 +170,19 @@ def _protocol_section(protocol: str, summary) -> str:
 
 
 def input_error_table(summaries: dict) -> str:
-    """Markdown table of the mean error (m) of the K sampled input values against the truth."""
+    """Markdown table of the mean error (m) of the K sampled input values against the truth:
+    one row per protocol, K and sampler (the summary has one per backend too; the inputs are
+    the same for every backend)."""
     lines = [
-        "| protocol | K | sampler | input MAE | input RMSE |",
+        "| protocol | K | sampler | input MAE (m) | input RMSE (m) |",
         "|---|---|---|---|---|",
     ]
+    seen = set()
     for protocol, summary in summaries.items():
         for row in summary.rows:
+            if (protocol, row["k"], row["sampler"]) in seen:
+                continue
+            seen.add((protocol, row["k"], row["sampler"]))
             mae, rmse = row.get("mean_input_mae", math.nan), row.get("mean_input_rmse", math.nan)
             if protocol == "gt":
                 mae = rmse = 0.0  # sampled from the truth itself

@@ -120,3 +120,12 @@ class BackendOutputError(BackendError, ValueError):
 
 class BackendTimeoutError(BackendError, TimeoutError):
     """A completion backend took longer than the run's time limit on one unit."""
+
+
+class InputProblems(ConfigError):
+    """Several problems with one call's inputs, found together before any work: ``errors``
+    holds each (a :class:`GeosparseError`); the message is theirs, one per line."""
+
+    def __init__(self, errors):
+        self.errors = list(errors)
+        super().__init__("\n".join(str(e) for e in self.errors))

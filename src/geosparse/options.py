@@ -37,10 +37,11 @@ import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Annotated, Literal, Union, Unpack
+from typing import Annotated, Literal, Union
 
 import numpy as np
 
+from .compat import UNPACK_FORMS
 from .errors import ConfigError
 
 __all__ = [
@@ -423,7 +424,7 @@ def _same_value(value, default) -> bool:
 
 
 def _unpacked_defaults(hint) -> dict[str, object]:
-    declared = typing.get_args(hint)[0] if typing.get_origin(hint) is Unpack else None
+    declared = typing.get_args(hint)[0] if typing.get_origin(hint) in UNPACK_FORMS else None
     if dataclasses.is_dataclass(declared):
         return {
             f.name: f.default
@@ -443,7 +444,7 @@ def _type_hints(fn: Callable) -> dict:
 
 
 def _unpacked(hint, owner: str, name: str) -> dict[str, object]:
-    declared = typing.get_args(hint)[0] if typing.get_origin(hint) is Unpack else None
+    declared = typing.get_args(hint)[0] if typing.get_origin(hint) in UNPACK_FORMS else None
     if declared is None or not (typing.is_typeddict(declared) or dataclasses.is_dataclass(declared)):
         raise TypeError(
             f"{owner}: declare the options that **{name} takes, as **{name}: Unpack[T] with T a "

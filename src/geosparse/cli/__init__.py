@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import time
 import warnings
 
 from .. import __version__
@@ -103,14 +104,17 @@ def cli_message(exc: GeosparseError, args: argparse.Namespace) -> str:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    started = time.monotonic()  # a command's time budget (train --minutes) counts from here
     try:
         parser = build_parser(argv)  # imports the named command: most of the start-up time
         args = parser.parse_args(argv)
+        args.started = started
         warnings.showwarning = _show_warning
         try:
             return int(args.func(args) or 0)
         except GeosparseError as exc:
-            print(f"error: {cli_message(exc, args)}", file=sys.stderr)
+            for error in getattr(exc, "errors", None) or [exc]:  # InputProblems: one line each
+                print(f"error: {cli_message(error, args)}", file=sys.stderr)
             return EXIT_USAGE
         except OSError as exc:  # an I/O failure no check foresaw (a full disk): no traceback
             where = f" {exc.filename}" if exc.filename else ""

@@ -8,7 +8,7 @@ from ..completion import BACKENDS, check_inputs, complete_with_uncertainty, get_
 from ..errors import ConfigError
 from ..intrinsics import Intrinsics
 from ..io import load_depth, load_rgb, save_depth
-from ..viz import new_figure, save_figure, show_depth, show_error, show_samples
+from ..viz import new_figure, robust_range, save_figure, show_depth, show_error, show_samples
 from .common import (
     DEPTH_SUFFIXES,
     PNG,
@@ -18,6 +18,8 @@ from .common import (
     output_scale,
     plausible_range,
 )
+from .preflight import Problems, check_backend_specs, check_input_file
+from .vocabulary import add_single_flag
 
 
 def add_parser(subparsers, summary: str) -> None:
@@ -37,7 +39,8 @@ def add_parser(subparsers, summary: str) -> None:
         action="store_true",
         help="treat NaN/inf sparse depth as missing instead of rejecting the file",
     )
-    p.add_argument(
+    add_single_flag(
+        p,
         "--backend",
         required=True,
         help="backend with options, e.g. marigold-dc:steps=50,ensemble=10, or your own as "
@@ -65,7 +68,14 @@ def run(args) -> int:
         if args.uncertainty_out
         else None
     )
-    outputs.check()
+    problems = Problems()
+    for name in ("rgb", "sparse"):
+        with problems.check():
+            check_input_file(getattr(args, name), "--" + name)
+    check_backend_specs(problems, [args.backend])
+    with problems.check():
+        outputs.check()
+    problems.raise_any()
     sparse = load_depth(
         args.sparse,
         input_scale(args),
@@ -119,17 +129,15 @@ def save_completion_png(
     panels = 3 if half_width_68 is None else 4
     fig = new_figure(5.0 * panels, 5.0 * h / w + 0.6)
     rows, cols = np.nonzero(sparse)
-    vmin, vmax = float(dense[dense > 0].min(initial=np.inf)), float(dense.max())
-    vmin = min(vmin, float(sparse[sparse > 0].min()))
-    vmax = max(vmax, float(sparse.max()))
+    vmin, vmax = robust_range(sparse, dense)  # one colour range for both depth panels
     show_samples(fig.add_subplot(1, panels, 1), rgb, rows, cols, f"{rows.size} sparse points")
-    show_depth(fig.add_subplot(1, panels, 2), sparse, "sparse depth [m]", vmin, vmax)
-    show_depth(fig.add_subplot(1, panels, 3), dense, f"{backend} [m]", vmin, vmax)
+    show_depth(fig.add_subplot(1, panels, 2), sparse, "sparse depth", vmin, vmax)
+    show_depth(fig.add_subplot(1, panels, 3), dense, f"{backend} completion", vmin, vmax)
     if half_width_68 is not None:
         show_error(
             fig.add_subplot(1, panels, 4),
             half_width_68,
-            "uncertainty: 68 % half-width [m]",
+            "uncertainty: 68 % half-width",
             vmax=float(np.percentile(half_width_68, 99)),
         )
     return save_figure(fig, path)

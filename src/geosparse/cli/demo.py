@@ -13,8 +13,8 @@ from __future__ import annotations
 import sys
 
 from ..limits import MAX_COUNT
-from .common import command_outputs, count, counts, frame_size, seed, seeds
-from .evaluate import split_specs
+from .common import command_outputs, count, frame_size, seed
+from .vocabulary import add_list_flag, numbers, seed_list, split_specs, words
 
 EXIT_UNITS_FAILED = 1
 
@@ -29,18 +29,31 @@ def add_parser(subparsers, summary: str) -> None:
         help=f"number of synthetic scenes, 1 to {MAX_COUNT} (default 24)",
     )
     p.add_argument("--seed", type=seed, default=0, help="scene seed, >= 0: which rooms (default 0)")
-    p.add_argument("--k", default="100,200,300,500", help="comma-separated numbers of sparse points")
-    p.add_argument("--samplers", default="uniform,geometry", help="sampler specs (default uniform,geometry)")
-    p.add_argument(
-        "--backend",
-        action="append",
-        default=None,
-        metavar="SPEC",
-        help="completion backend spec, repeatable (default learned and colorization)",
+    add_list_flag(
+        p,
+        "--k",
+        metavar="K",
+        help="numbers of sparse points, repeatable or comma-separated (default 100,200,300,500)",
     )
-    p.add_argument("--seeds", default="0", help="comma-separated sampling seeds per frame (default 0)")
+    add_list_flag(
+        p,
+        "--sampler",
+        help="sampler spec, repeatable (default uniform geometry: the paper's comparison; "
+        "--samplers is the same flag)",
+    )
+    add_list_flag(
+        p, "--backend", help="completion backend spec, repeatable (default learned and colorization)"
+    )
+    add_list_flag(
+        p,
+        "--seeds",
+        metavar="SEED",
+        help="sampling seeds per frame, repeatable or comma-separated (default 0)",
+    )
     p.add_argument("--size", default="160x120", help="frame size WxH (default 160x120; larger is slower)")
-    p.add_argument("--protocols", default="gt,sensor", help="gt, sensor or both (default gt,sensor)")
+    add_list_flag(
+        p, "--protocol", metavar="gt|sensor", help="gt, sensor or both, repeatable (default gt sensor)"
+    )
     p.add_argument(
         "--figures",
         type=count(0),
@@ -59,13 +72,13 @@ def build_config(args):
     return DemoConfig(
         frames=args.frames,
         seed=args.seed,
-        ks=counts(args.k, "--k"),
-        samplers=split_specs([args.samplers]),
+        ks=numbers(args.k or ["100,200,300,500"], "--k"),
+        samplers=split_specs(args.sampler or ["uniform;geometry"]),
         backends=backends,
-        seeds=seeds(args.seeds),
+        seeds=seed_list(args.seeds or ["0"]),
         width=width,
         height=height,
-        protocols=[p.strip() for p in args.protocols.split(",") if p.strip()],
+        protocols=words(args.protocol or ["gt", "sensor"]),
         figures=args.figures,
         command=["geosparse", *sys.argv[1:]],
         progress=not args.no_progress,

@@ -12,11 +12,14 @@ from __future__ import annotations
 import inspect
 import sys
 
+from ..defaults import COMPARED_SAMPLERS
 from ..errors import ConfigError
 from ..limits import MAX_COUNT, MAX_SEED, check_count
 from ..options import parse_value
-from .common import command_outputs, count, counts, seconds, seed, seeds
+from .common import command_outputs, count, seconds, seed
 from .executor_options import add_executor_arguments, build_executor
+from .preflight import Problems, check_backend_specs, check_dataset, check_sampler_specs, config_problem
+from .vocabulary import add_list_flag, add_single_flag, numbers, seed_list, split_specs
 
 EXIT_UNITS_FAILED = 1
 
@@ -27,31 +30,33 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument(
         "--exclude-sampled", action="store_true", help="leave the sampled pixels out of the metrics"
     )
-    p.add_argument(
+    add_list_flag(
+        p,
         "--k",
-        default="100,200,300,500",
-        help=f"comma-separated numbers of sparse points, each 1 to {MAX_COUNT} (default 100,200,300,500)",
+        metavar="K",
+        help=f"numbers of sparse points, each 1 to {MAX_COUNT}, repeatable or comma-separated "
+        "(default 100,200,300,500)",
     )
-    p.add_argument(
-        "--samplers",
-        action="append",
-        default=None,
-        metavar="SPECS",
-        help="sampler specs, e.g. uniform,geometry,geometry:beta=4,window=7 (an item with '=' "
-        "and no ':' continues the previous spec's options); ';' also separates; repeatable "
-        "(default uniform,geometry)",
+    add_list_flag(
+        p,
+        "--sampler",
+        help="sampler spec, repeatable, e.g. --sampler uniform --sampler geometry:beta=4,window=7 "
+        "(a list also works: ',' or ';' separated, an item with '=' and no ':' continues the "
+        "previous spec's options; --samplers is the same flag) "
+        f"(default {' '.join(COMPARED_SAMPLERS)}: the baseline, the paper's sampler and the default)",
     )
-    p.add_argument(
+    add_list_flag(
+        p,
         "--backend",
-        action="append",
-        default=None,
-        metavar="SPEC",
         help="completion backend spec, e.g. colorization or colorization:solver=bicgstab, an installed "
         "plugin's name, or py:package.module:factory[,key=value]; repeat the flag (or separate "
         "with ';') for several (default colorization)",
     )
-    p.add_argument(
-        "--seeds", default="0,1,2", help=f"comma-separated seeds, each 0 to {MAX_SEED} (default 0,1,2)"
+    add_list_flag(
+        p,
+        "--seeds",
+        metavar="SEED",
+        help=f"sampling seeds, each 0 to {MAX_SEED}, repeatable or comma-separated (default 0,1,2)",
     )
     p.add_argument(
         "--figures",
@@ -83,7 +88,9 @@ def add_dataset_arguments(p) -> None:
     )
     p.add_argument("--path", help="the dataset's file or folder")
     p.add_argument("--split", help="dataset split (nyu: test (default), train, all)")
-    p.add_argument("--protocol", help="protocol of the dataset (full, marigold-dc-nyu, ...)")
+    add_single_flag(
+        p, "--protocol", help="protocol of the dataset (full, marigold-dc-nyu, ...; synthetic: gt or sensor)"
+    )
     p.add_argument("--eigen-crop", action="store_true", help="evaluate only inside the Eigen crop")
     p.add_argument(
         "--dataset-option",
@@ -108,31 +115,6 @@ def add_dataset_arguments(p) -> None:
         default="depth",
         help="draw the sparse input from the frame's depth (default) or from its GT",
     )
-
-
-def split_specs(texts) -> list[str]:
-    """Specs from option values: ``;`` separates; ``,`` separates unless the next item is an option
-    (``key=value`` whose key holds no ``:``; its value may: ``model=mylab.nets:Net``).
-
-    ``["uniform,geometry:beta=4,window=7;linear"]`` → ``["uniform", "geometry:beta=4,window=7", "linear"]``.
-    """
-    specs: list[str] = []
-    for text in texts:
-        for chunk in filter(None, (c.strip() for c in text.split(";"))):
-            current: list[str] = []
-            for item in (i.strip() for i in chunk.split(",")):
-                if not item:
-                    continue
-                key, eq, _ = item.partition("=")
-                if eq and ":" not in key and current:  # key=value (the value may hold ':')
-                    current.append(item)
-                    continue
-                if current:
-                    specs.append(",".join(current))
-                current = [item]
-            if current:
-                specs.append(",".join(current))
-    return specs
 
 
 def dataset_options(args) -> dict:
@@ -174,10 +156,10 @@ def build_config(args):
     return EvaluationConfig(
         dataset=args.dataset,
         dataset_options=dataset_options(args),
-        ks=counts(args.k, "--k"),
-        samplers=split_specs(args.samplers or ["uniform,geometry"]),
+        ks=numbers(args.k or ["100,200,300,500"], "--k"),
+        samplers=split_specs(args.sampler or [";".join(COMPARED_SAMPLERS)]),
         backends=split_specs(args.backend or ["colorization"]),
-        seeds=seeds(args.seeds),
+        seeds=seed_list(args.seeds or ["0,1,2"]),
         frames=frame_ids(args),
         limit=args.limit,
         sample_from=args.sample_from,
@@ -190,14 +172,27 @@ def build_config(args):
     )
 
 
+def preflight(args):
+    """Every input checked before any work, all problems reported together: the config, the
+    executor, the output set and the output folder (:mod:`.preflight`)."""
+    problems = Problems()
+    outputs = command_outputs(args, "path")
+    folder = outputs.folder(args.out, "--out", owner="evaluate")
+    with problems.check():
+        outputs.check()
+    check_dataset(problems, args.dataset, args.path)
+    check_sampler_specs(problems, split_specs(args.sampler or []))
+    check_backend_specs(problems, split_specs(args.backend or []))
+    config = config_problem(problems, lambda: build_config(args))
+    executor = config_problem(problems, lambda: build_executor(args))
+    problems.raise_any()
+    return config, executor, outputs, folder
+
+
 def run(args) -> int:
     from ..evaluation import run_evaluation
 
-    outputs = command_outputs(args, "path")
-    folder = outputs.folder(args.out, "--out", owner="evaluate")
-    outputs.check()
-    config = build_config(args)
-    executor = build_executor(args)
+    config, executor, outputs, folder = preflight(args)
     with outputs.commit() as staged:
         summary = run_evaluation(config, staged[folder], executor=executor)
     print(summary.files["summary.md"].read_text())

@@ -35,7 +35,7 @@ from ..errors import ConfigError
 from ..io import load_depth, load_labels, save_depth
 from ..limits import MAX_COUNT
 from ..options import parse_spec
-from ..samplers import RECOMMENDED_SAMPLER, SAMPLERS, sample
+from ..samplers import DEFAULT_SAMPLER, SAMPLERS, sample
 from .common import (
     DEPTH_SUFFIXES,
     PNG,
@@ -51,6 +51,8 @@ from .common import (
     plausible_range,
     seed,
 )
+from .preflight import Problems, check_input_file, check_sampler_specs
+from .vocabulary import add_single_flag
 
 
 def add_parser(subparsers, summary: str) -> None:
@@ -61,10 +63,11 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument(
         "-k", "--k", type=count(), required=True, help=f"number of pixels to draw, 1 to {MAX_COUNT}"
     )
-    p.add_argument(
+    add_single_flag(
+        p,
         "--sampler",
-        default=RECOMMENDED_SAMPLER,
-        help=f"sampler name with options (default {RECOMMENDED_SAMPLER}, the best in the sampler "
+        default=DEFAULT_SAMPLER,
+        help=f"sampler name with options (default {DEFAULT_SAMPLER}, the best in the sampler "
         "study; 'geometry' is the paper's method), e.g. geometry:beta=4, stratified:weight=geometry, "
         "poisson-disk, mixture:lam=0.5, geometry:curvature=2,distance=kinect,edges=3 "
         f"(one of {SAMPLERS.describe()}, docs/plugins.md; see the description above)",
@@ -93,15 +96,25 @@ def add_parser(subparsers, summary: str) -> None:
 
 
 def run(args) -> int:
-    if args.given and parse_spec(args.sampler)[0] != "given":
-        raise ConfigError(f"--given is read by --sampler given only, not {args.sampler!r}; drop one of them")
+    problems = Problems()
+    with problems.check():
+        if args.given and parse_spec(args.sampler)[0] != "given":
+            raise ConfigError(
+                f"--given is read by --sampler given only, not {args.sampler!r}; drop one of them"
+            )
+    for name in ("depth", "rgb", "labels", "given"):
+        with problems.check():
+            check_input_file(getattr(args, name), "--" + name)
+    check_sampler_specs(problems, [args.sampler])
     outputs = command_outputs(args, "depth", "rgb", "intrinsics", "labels", "given")
     out = outputs.file(args.out, "--out", DEPTH_SUFFIXES)
     weights_out = (
         outputs.file(args.reliability_out, "--reliability-out", PNG) if args.reliability_out else None
     )
     preview = outputs.file(args.preview, "--preview", PNG) if args.preview else None
-    outputs.check()
+    with problems.check():
+        outputs.check()
+    problems.raise_any()
     depth, rgb, intrinsics = load_frame(args, (args.given,))
     labels = load_labels(args.labels) if args.labels else None
     given = None

@@ -12,10 +12,13 @@ from __future__ import annotations
 
 import sys
 
+from ..defaults import DEFAULT_SAMPLER
 from ..limits import MAX_COUNT, MAX_SEED
-from .common import command_outputs, counts, seeds
+from .common import command_outputs
 from .evaluate import EXIT_UNITS_FAILED, add_dataset_arguments, dataset_options, frame_ids
 from .executor_options import add_executor_arguments, build_executor
+from .preflight import Problems, check_dataset, check_sampler_specs, config_problem
+from .vocabulary import add_list_flag, add_single_flag, numbers, seed_list
 
 
 def add_parser(subparsers, summary: str) -> None:
@@ -25,10 +28,12 @@ def add_parser(subparsers, summary: str) -> None:
         description=__doc__,
     )
     add_dataset_arguments(p)
-    p.add_argument(
+    add_single_flag(
+        p,
         "--sampler",
-        required=True,
-        help="sampler spec, e.g. uniform, geometry:beta=2, poisson-disk:weight=geometry",
+        default=DEFAULT_SAMPLER,
+        help=f"sampler spec (default {DEFAULT_SAMPLER}), e.g. uniform, geometry (the paper's), "
+        "geometry:beta=2",
     )
     p.add_argument(
         "--k",
@@ -37,7 +42,12 @@ def add_parser(subparsers, summary: str) -> None:
         metavar="K",
         help=f"number of sparse points, 1 to {MAX_COUNT}; repeat the flag or separate with commas",
     )
-    p.add_argument("--seeds", default="0", help=f"comma-separated seeds, each 0 to {MAX_SEED} (default 0)")
+    add_list_flag(
+        p,
+        "--seeds",
+        metavar="SEED",
+        help=f"sampling seeds, each 0 to {MAX_SEED}, repeatable or comma-separated (default 0)",
+    )
     p.add_argument("--out", required=True, help="output folder (completed when it holds samples)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_executor_arguments(p)
@@ -51,8 +61,8 @@ def build_config(args):
         dataset=args.dataset,
         dataset_options=dataset_options(args),
         sampler=args.sampler,
-        ks=[k for text in args.k for k in counts(text, "--k")],
-        seeds=seeds(args.seeds),
+        ks=numbers(args.k, "--k"),
+        seeds=seed_list(args.seeds or ["0"]),
         frames=frame_ids(args),
         limit=args.limit,
         sample_from=args.sample_from,
@@ -64,11 +74,16 @@ def build_config(args):
 def run(args) -> int:
     from ..evaluation.sample_dataset import MANIFEST_FILE, sample_dataset
 
+    problems = Problems()
     outputs = command_outputs(args, "path")
     folder = outputs.folder(args.out, "--out", owner="sample-dataset")
-    outputs.check()
-    config = build_config(args)
-    executor = build_executor(args)
+    with problems.check():
+        outputs.check()
+    check_dataset(problems, args.dataset, args.path)
+    check_sampler_specs(problems, [args.sampler])
+    config = config_problem(problems, lambda: build_config(args))
+    executor = config_problem(problems, lambda: build_executor(args))
+    problems.raise_any()
     with outputs.commit() as staged:
         result = sample_dataset(config, staged[folder], executor=executor)
     files = result.manifest["files"]

@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import sys
 
+from ..defaults import DEFAULT_SAMPLER
 from ..errors import ConfigError, ModelUnavailableError
 from ..limits import MAX_COUNT, MAX_MINUTES, MAX_PROCESSES, check_count
 from ..options import parse_value
 from .common import command_outputs, count, frame_size, minutes, seed
+from .preflight import Problems, check_dataset, check_sampler_specs, config_problem
+from .vocabulary import add_list_flag, split_specs, words
 
 
 def add_parser(subparsers, summary: str) -> None:
@@ -33,34 +36,34 @@ def add_parser(subparsers, summary: str) -> None:
         metavar="KEY=VALUE",
         help="another option of the dataset reader (repeatable), e.g. protocol=marigold-dc-nyu",
     )
-    p.add_argument(
+    add_list_flag(
+        p,
         "--sampler",
-        action="append",
-        default=None,
-        metavar="SPEC",
-        help="sampler spec of the sparse inputs, e.g. uniform or poisson-disk:weight=geometry; "
-        "repeat it for a mixture (each sample draws one; default uniform)",
+        help="sampler spec of the sparse inputs, e.g. uniform or geometry:beta=1; repeat it for a "
+        f"mixture (each sample draws one; default {DEFAULT_SAMPLER}; --samplers is the same flag)",
     )
     p.add_argument(
         "--k",
         default="100-500",
         help="sparse points per sample: N or LOW-HIGH, at most the pixels of a --size crop (default 100-500)",
     )
-    p.add_argument(
+    add_list_flag(
+        p,
         "--protocol",
-        action="append",
-        default=None,
-        choices=("gt", "sensor"),
+        metavar="gt|sensor",
         help="gt: sample from the true depth; sensor: from the simulated Kinect (or the "
-        "dataset's raw) depth; repeat for a mixture (default gt)",
+        "dataset's raw) depth; repeat (or gt,sensor) for a mixture (default gt; --protocols is "
+        "the same flag)",
     )
     length = p.add_mutually_exclusive_group(required=True)
     length.add_argument("--steps", type=count(), help=f"optimizer steps, 1 to {MAX_COUNT} (deterministic)")
     length.add_argument(
         "--minutes",
         type=minutes,
-        help=f"train for this many minutes, above 0 and at most {MAX_MINUTES} (a year; the step count "
-        "then depends on the machine)",
+        help=f"the whole command's time budget in minutes, at most {MAX_MINUTES}: rendering the "
+        "synthetic scenes (at most "
+        "40%% of it; the next run renders more), training, validation and the final files; the "
+        "step count then depends on the machine",
     )
     p.add_argument("--batch", type=count(), default=8, help=f"samples per step, 1 to {MAX_COUNT} (default 8)")
     p.add_argument("--size", default="160x120", help="training frame size WxH (default 160x120)")
@@ -125,8 +128,8 @@ def add_parser(subparsers, summary: str) -> None:
         "--precision",
         choices=("fp32", "bf16"),
         default="fp32",
-        help="fp32 (default) or bf16 autocast of the forward pass (about 2x faster on CPUs "
-        "with AVX512-BF16/AMX and on GPUs)",
+        help="fp32 (default, as in the shipped model's recipe) or bf16 autocast of the forward pass "
+        "(about 2x faster on CPUs with AVX512-BF16/AMX and on GPUs, 6-8x slower on other CPUs)",
     )
     p.add_argument(
         "--workers",
@@ -137,7 +140,9 @@ def add_parser(subparsers, summary: str) -> None:
     p.add_argument(
         "--threads",
         type=count(1, MAX_PROCESSES),
-        help=f"torch CPU threads, 1 to {MAX_PROCESSES} (default: torch's choice)",
+        help=f"torch and numba threads of the training process and of each worker, 1 to {MAX_PROCESSES} "
+        "(default: 1 on a machine of 2 cores or fewer, where more threads oversubscribe them; else "
+        "the cores split between the process and its workers)",
     )
     p.add_argument("--cache", help="folder of the rendered synthetic scenes (default OUT/cache)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -192,9 +197,9 @@ def build_config(args):
         out=args.out,
         dataset=args.dataset,
         dataset_options=_dataset_options(args),
-        samplers=tuple(args.sampler or ["uniform"]),
+        samplers=tuple(split_specs(args.sampler or [DEFAULT_SAMPLER])),
         k=_k_range(args.k),
-        protocols=tuple(dict.fromkeys(args.protocol or ["gt"])),
+        protocols=tuple(words(args.protocol or ["gt"])),
         steps=args.steps,
         minutes=args.minutes,
         batch=args.batch,
@@ -220,14 +225,20 @@ def build_config(args):
 
 
 def run(args) -> int:
+    problems = Problems()
     outputs = command_outputs(args, "path")
     outputs.folder(args.out, "--out", owner="train")
     if args.cache:
         outputs.folder(args.cache, "--cache", owner="scene cache")
-    outputs.check()
-    config = build_config(args)
+    with problems.check():
+        outputs.check()
+    if args.dataset != "synthetic":
+        check_dataset(problems, args.dataset, args.path)
+    check_sampler_specs(problems, split_specs(args.sampler or []))
+    config = config_problem(problems, lambda: build_config(args))
+    problems.raise_any()
     with outputs.commit():
-        result = _import_learn().train(config)
+        result = _import_learn().train(config, started=getattr(args, "started", None))
     resumed = f" (resumed at step {result.resumed_from})" if result.resumed_from else ""
     print(
         f"trained {result.steps} steps{resumed}; best validation MAE {result.best_val_mae:.4f} m "

@@ -12,10 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Literal, Unpack
+from typing import Annotated, Literal
 
 import numpy as np
 
+from ..compat import Unpack
 from ..errors import CheckpointError, ModelUnavailableError
 from ..limits import MAX_PROCESSES, MAX_RENDER_SIDE
 from ..options import Range, check_fields

@@ -15,10 +15,11 @@ import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal, Unpack
+from typing import Annotated, Literal
 
 import numpy as np
 
+from ..compat import Unpack
 from ..errors import ConfigError, ModelUnavailableError
 from ..options import POSITIVE, Range, check_fields
 from .registry import check_inputs, register_backend

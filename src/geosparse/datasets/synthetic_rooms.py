@@ -21,10 +21,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Unpack
 
 import numpy as np
 
+from ..compat import Unpack
 from ..errors import ConfigError
 from ..limits import MAX_GENERATED_FRAMES, MAX_RENDER_SIDE, check_count
 from ..scenes.room import generate_scene

@@ -6,6 +6,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
+from ..defaults import COMPARED_SAMPLERS
 from ..errors import ConfigError
 from ..limits import check_count, check_counts, check_seconds, check_seed_value
 from ..options import format_spec, parse_spec
@@ -73,7 +74,7 @@ class EvaluationConfig:
     dataset: str
     dataset_options: dict = field(default_factory=dict)
     ks: Sequence[int] = (100, 200, 300, 500)
-    samplers: Sequence[str] = ("uniform", "geometry")
+    samplers: Sequence[str] = COMPARED_SAMPLERS
     backends: Sequence[str] = ("colorization",)
     seeds: Sequence[int] = (0, 1, 2)
     frames: Sequence[str] | None = None

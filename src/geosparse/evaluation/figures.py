@@ -20,11 +20,19 @@ import numpy as np
 from ..completion import complete_with_uncertainty, get_backend
 from ..geometry import angle_score
 from ..options import parse_spec
-from ..viz import new_figure, save_figure, show_depth, show_error, show_reliability, show_samples
+from ..viz import (
+    new_figure,
+    robust_range,
+    save_figure,
+    show_depth,
+    show_error,
+    show_reliability,
+    show_samples,
+)
 from .metrics import depth_metrics, evaluation_mask
 from .units import draw_unit_sample, prepare_frame
 
-__all__ = ["plot_error_vs_k", "qualitative_panel", "write_figures"]
+__all__ = ["plot_error_vs_k", "error_vs_k_figure", "qualitative_panel", "qualitative_figure", "write_figures"]
 
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 
@@ -34,6 +42,11 @@ def _safe(name: str) -> str:
 
 
 def plot_error_vs_k(summary, backend: str, samplers, ks, path) -> Path:
+    """Write :func:`error_vs_k_figure` as a PNG; returns the path."""
+    return save_figure(error_vs_k_figure(summary, backend, samplers, ks), path)
+
+
+def error_vs_k_figure(summary, backend: str, samplers, ks):
     """MAE and RMSE against K for one backend, one line per sampler, CI bars."""
     fig = new_figure(10.0, 4.0)
     for index, metric in enumerate(("mae", "rmse")):
@@ -54,14 +67,23 @@ def plot_error_vs_k(summary, backend: str, samplers, ks, path) -> Path:
                 label=sampler,
             )
         ax.set_xlabel("K (sparse points)")
-        ax.set_ylabel(f"{metric.upper()} [m]")
-        ax.set_title(f"{metric.upper()} vs K ({backend})")
+        ax.set_ylabel(f"{metric.upper()} (m)")
+        ax.set_title(f"{metric.upper()} vs K ({backend})", fontsize=10)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    return save_figure(fig, path)
+    # one legend for both panels, under them: never over the data
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(
+        handles, labels, loc="outside lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False
+    )
+    return fig
 
 
 def qualitative_panel(frame, k: int, samplers, backend_spec: str, seed: int, config, normals, path) -> Path:
+    """Write :func:`qualitative_figure` as a PNG; returns the path."""
+    return save_figure(qualitative_figure(frame, k, samplers, backend_spec, seed, config, normals), path)
+
+
+def qualitative_figure(frame, k: int, samplers, backend_spec: str, seed: int, config, normals):
     """The paper's qualitative figure for one frame and K (see the module doc)."""
     backend = get_backend(backend_spec)
     draws = [draw_unit_sample(frame, normals, k, s, seed, config.sample_from) for s in samplers]
@@ -69,8 +91,6 @@ def qualitative_panel(frame, k: int, samplers, backend_spec: str, seed: int, con
     if reliability is None and normals is not None:
         reliability = angle_score(normals)
     valid = evaluation_mask(frame.gt, frame.eval_mask)
-    gt_values = frame.gt[valid]
-    vmin, vmax = (float(gt_values.min()), float(gt_values.max())) if gt_values.size else (None, None)
     h, w = frame.depth.shape
     cell = 3.6
     fig = new_figure(3 * cell, (1 + len(samplers)) * cell * h / w + 0.5 * (1 + len(samplers)))
@@ -81,14 +101,16 @@ def qualitative_panel(frame, k: int, samplers, backend_spec: str, seed: int, con
     ax.set_axis_off()
     if reliability is not None:
         show_reliability(fig.add_subplot(grid[0, 1]), reliability)
-    show_depth(fig.add_subplot(grid[0, 2]), np.where(valid, frame.gt, 0), "GT depth [m]", vmin, vmax)
     errors = []
     for sampler, drawn in zip(samplers, draws, strict=True):
         prediction = complete_with_uncertainty(backend, frame.rgb, drawn.depth, frame.intrinsics).depth
         error = np.where(valid, np.abs(prediction - frame.gt), np.nan)
         errors.append((sampler, drawn, prediction, error, depth_metrics(prediction, frame.gt, valid)["rmse"]))
+    # one colour range for the truth and every completion of the frame (robust percentiles)
+    vmin, vmax = robust_range(np.where(valid, frame.gt, 0), *(e[2] for e in errors))
+    show_depth(fig.add_subplot(grid[0, 2]), np.where(valid, frame.gt, 0), "GT depth", vmin, vmax)
     error_max = (
-        float(np.nanpercentile(np.concatenate([e[3].ravel() for e in errors]), 99)) if errors else None
+        float(np.nanpercentile(np.concatenate([e[3].ravel() for e in errors]), 98)) if errors else None
     )
     for row, (sampler, drawn, prediction, error, rmse) in enumerate(errors, start=1):
         show_samples(
@@ -97,12 +119,12 @@ def qualitative_panel(frame, k: int, samplers, backend_spec: str, seed: int, con
         show_depth(
             fig.add_subplot(grid[row, 1]),
             prediction,
-            f"{parse_spec(backend_spec)[0]} completion [m]",
+            f"{parse_spec(backend_spec)[0]} completion",
             vmin,
             vmax,
         )
         show_error(fig.add_subplot(grid[row, 2]), error, f"|error|, RMSE {rmse:.3f} m", vmax=error_max)
-    return save_figure(fig, path)
+    return fig
 
 
 def write_figures(summary, config, dataset, frames, folder) -> list[Path]:

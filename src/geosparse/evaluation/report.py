@@ -51,6 +51,7 @@ __all__ = [
     "per_frame_seed_values",
     "TABLE_FILES",
     "RUN_FILE",
+    "format_p",
 ]
 
 #: The report's tables, and the file that records the run.
@@ -60,6 +61,8 @@ RUN_FILE = "run.json"
 #: Numeric record fields that are not metrics to average.
 NOT_METRICS = {"k", "seed", "k_drawn", "n_eval_pixels", "input_n"}
 COMPARED_METRICS = ("mae", "rmse")
+#: The metrics measured in metres (the others: 1/km, ratios, shares).
+METRES = ("mae", "rmse")
 
 
 @dataclass
@@ -226,13 +229,25 @@ def _fmt(value, digits: int = 4) -> str:
     return f"{value:.{digits}f}"
 
 
+def _unit(metric: str) -> str:
+    """`` (m)`` after a metric in metres (the column's numbers are then metres too)."""
+    return " (m)" if metric in METRES else ""
+
+
 def _interval(low, high, reason: str, digits: int = 4) -> str:
     return f"n/a ({reason})" if reason else f"[{_fmt(low, digits)}, {_fmt(high, digits)}]"
 
 
+def format_p(p: float) -> str:
+    """A p-value as a report prints it: three decimals, ``< 0.001`` below that (never ``0.000``)."""
+    if p is None or not math.isfinite(p):
+        return "–"
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
 def _p_value(comparison: dict) -> str:
     note = comparison.get("p_note")
-    return f"n/a ({note})" if note else _fmt(comparison["p_value"], 3)
+    return f"n/a ({note})" if note else format_p(comparison["p_value"])
 
 
 def summary_csv(summary: Summary) -> str:
@@ -277,7 +292,7 @@ def summary_markdown(summary: Summary, config: EvaluationConfig, n_frames: int) 
         ]
     for backend in config.backends:
         lines += [f"## Backend `{backend}`", "", "MAE and RMSE in metres (mean over frames).", ""]
-        header = "| K | " + " | ".join(f"{s} MAE | {s} RMSE" for s in config.samplers) + " |"
+        header = "| K | " + " | ".join(f"{s} MAE (m) | {s} RMSE (m)" for s in config.samplers) + " |"
         lines += [header, "|" + "---|" * (1 + 2 * len(config.samplers))]
         for k in config.ks:
             cells = []
@@ -301,7 +316,7 @@ def summary_markdown(summary: Summary, config: EvaluationConfig, n_frames: int) 
                     continue
                 change = c["relative_change_pct"]
                 lines.append(
-                    f"| {c['k']} | {c['sampler']} | {c['metric'].upper()} | "
+                    f"| {c['k']} | {c['sampler']} | {c['metric'].upper()}{_unit(c['metric'])} | "
                     f"{'–' if not math.isfinite(change) else f'{change:+.1f}%'} | "
                     f"{_fmt(c['mean_difference'])} | "
                     f"{_interval(c['ci_low'], c['ci_high'], c['ci_note'])} | "

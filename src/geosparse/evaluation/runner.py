@@ -261,6 +261,13 @@ def open_backends(config: EvaluationConfig) -> dict:
     return backends
 
 
+def progress_label(config: EvaluationConfig) -> str:
+    """The progress bar's name: the phase it measures (``evaluate synthetic, protocol sensor``),
+    so that the bars of several evaluations in one command tell them apart."""
+    protocol = config.dataset_options.get("protocol")
+    return f"evaluate {config.dataset}" + (f", protocol {protocol}" if protocol else "")
+
+
 def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords:
     """Evaluate the units of ``config`` that ``out`` holds no successful record of; append theirs.
 
@@ -282,8 +289,9 @@ def evaluate_pending(config: EvaluationConfig, out: Path, session) -> RunRecords
     ]
     todo = [t for t in todo if t.units]
     n_pending = sum(len(t.units) for t in todo)
+    desc = progress_label(config)
     with tqdm(
-        total=n_pending, unit="unit", disable=not config.progress, desc="evaluate", dynamic_ncols=True
+        total=n_pending, unit="unit", disable=not config.progress, desc=desc, dynamic_ncols=True
     ) as bar:
         for record in session.run(todo):
             key = unit_key(record)

@@ -17,6 +17,7 @@ read from there; an interrupted rendering resumes with the missing files.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -81,27 +82,45 @@ class SceneCache:
     def path(self, index: int) -> Path:
         return self.folder / f"{index:05d}.npz"
 
-    def ensure(self, count: int, progress: bool = True) -> None:
-        """Render the scenes 0..count-1 that are not in the cache yet."""
+    def ensure(
+        self,
+        count: int,
+        progress: bool = True,
+        *,
+        what: str = "training scenes",
+        deadline: float | None = None,
+        least: int = 1,
+    ) -> int:
+        """Render the scenes 0..count-1 that are not in the cache yet; how many are there.
+
+        ``deadline`` (``time.monotonic()`` seconds): stop rendering then, once the first
+        ``least`` scenes are there; the return value is the number of scenes 0..n-1 all cached.
+        """
         dataset = self._dataset(count)
         self._check_description(dataset)
         missing = [i for i in range(count) if not self.path(i).is_file()]
-        for index in tqdm(
-            missing, desc=f"render {self.folder.name}", unit="scene", disable=not progress, dynamic_ncols=True
-        ):
-            frame = dataset[index]
-            intr = frame.intrinsics
-            with atomic_write(self.path(index), suffix=".npz") as tmp, open(tmp, "wb") as fh:
-                np.savez(
-                    fh,
-                    rgb=frame.rgb,
-                    gt=frame.gt,
-                    raw=frame.extra["raw"],
-                    labels=frame.labels.astype(np.uint8),
-                    intrinsics=np.array([intr.fx, intr.fy, intr.cx, intr.cy]),
-                    id=np.array(frame.id),
-                    scene_seed=np.array(frame.extra["scene_seed"], dtype=np.int64),
-                )
+        desc = f"render {what} ({self.width}x{self.height})"
+        with tqdm(missing, desc=desc, unit="scene", disable=not progress, dynamic_ncols=True) as bar:
+            for index in bar:
+                if deadline is not None and index >= least and time.monotonic() >= deadline:
+                    return index
+                self._render(dataset, index)
+        return count
+
+    def _render(self, dataset, index: int) -> None:
+        frame = dataset[index]
+        intr = frame.intrinsics
+        with atomic_write(self.path(index), suffix=".npz") as tmp, open(tmp, "wb") as fh:
+            np.savez(
+                fh,
+                rgb=frame.rgb,
+                gt=frame.gt,
+                raw=frame.extra["raw"],
+                labels=frame.labels.astype(np.uint8),
+                intrinsics=np.array([intr.fx, intr.fy, intr.cx, intr.cy]),
+                id=np.array(frame.id),
+                scene_seed=np.array(frame.extra["scene_seed"], dtype=np.int64),
+            )
 
     def _check_description(self, dataset) -> None:
         """Refuse a cache folder rendered with another sensor model (the scenes would differ)."""

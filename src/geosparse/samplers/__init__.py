@@ -1,5 +1,6 @@
 """Choosing the K sparse pixels: the sampler registry and the built-in samplers.
 
+- :data:`DEFAULT_SAMPLER` (from :mod:`geosparse.defaults`): the one default of every entry point.
 - :mod:`.registry`: :func:`sample`, :func:`register_sampler`, :func:`check_sampler_spec`,
   :class:`SampleRequest`, :class:`SparseSample`; it knows no sampler.
 - :mod:`.urn`: the weighted urn (draw ∝ weight, take out) the numba kernels draw from.
@@ -14,6 +15,7 @@
 Importing this package imports the sampler modules, which register their samplers.
 """
 
+from ..defaults import BASELINE_SAMPLER, COMPARED_SAMPLERS, DEFAULT_SAMPLER, PAPER_SAMPLER
 from . import baselines, given, lidar, paper, spatial  # noqa: F401  (they register their samplers)
 from .registry import (
     SAMPLERS,
@@ -26,7 +28,9 @@ from .registry import (
     resolved_sampler_spec,
     sample,
 )
-from .spatial import RECOMMENDED_SAMPLER
+
+#: The earlier name of :data:`DEFAULT_SAMPLER` (the same object), kept for existing callers.
+RECOMMENDED_SAMPLER = DEFAULT_SAMPLER
 
 __all__ = [
     "SAMPLERS",
@@ -38,5 +42,9 @@ __all__ = [
     "check_sampler_spec",
     "resolved_sampler_spec",
     "make_rng",
+    "DEFAULT_SAMPLER",
+    "PAPER_SAMPLER",
+    "BASELINE_SAMPLER",
+    "COMPARED_SAMPLERS",
     "RECOMMENDED_SAMPLER",
 ]

@@ -16,10 +16,11 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Unpack
+from typing import Annotated
 
 import numpy as np
 
+from ..compat import Unpack
 from ..errors import ConfigError, NotEnoughPixelsError
 from ..geometry import ReliabilityOptions
 from ..options import Range, check_value

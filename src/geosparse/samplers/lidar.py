@@ -24,10 +24,11 @@ returns nothing through them: scan a dense depth.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Unpack
+from typing import Annotated, Literal
 
 import numpy as np
 
+from ..compat import Unpack
 from ..errors import ConfigError, NotEnoughPixelsError, Remedy
 from ..geometry import ReliabilityOptions
 from ..options import POSITIVE, Range

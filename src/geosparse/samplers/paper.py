@@ -16,10 +16,10 @@ from __future__ import annotations
 
 from dataclasses import fields
 from functools import partial
-from typing import Unpack
 
 import numpy as np
 
+from ..compat import Unpack
 from ..geometry import NormalOptions, ReliabilityOptions, reliability
 from .draws import uniform_without_replacement, weighted_without_replacement
 from .proposals import proposal_draws, window_options

@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import math
 from functools import partial
-from typing import Annotated, Unpack
+from typing import Annotated
 
 import numba
 import numpy as np
 
+from ..compat import Unpack
 from ..errors import ConfigError, NotEnoughPixelsError, Remedy
 from ..geometry import ReliabilityOptions
 from ..geometry.normals_at import cosine_of_pixel, pixel_scratch, window_geometry

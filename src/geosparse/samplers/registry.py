@@ -22,6 +22,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from ..defaults import DEFAULT_SAMPLER
 from ..errors import ConfigError, GeosparseError, NotEnoughPixelsError, Remedy
 from ..geometry import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
 from ..intrinsics import Intrinsics
@@ -217,7 +218,7 @@ def sample(
     depth,
     k: int,
     *,
-    sampler: str = "geometry",
+    sampler: str = DEFAULT_SAMPLER,
     intrinsics=None,
     seed=None,
     rng: np.random.Generator | None = None,
@@ -236,7 +237,9 @@ def sample(
     depth : (H, W) float metres, 0 = missing. NaN/inf raise unless ``allow_nonfinite``.
     k : number of pixels to draw (> 0).
     sampler : registered name, optionally with options (``"geometry:beta=4"``); keyword
-        ``options`` are merged over those of the string.
+        ``options`` are merged over those of the string. Default
+        :data:`~geosparse.defaults.DEFAULT_SAMPLER` (``"poisson-disk:weight=geometry"``,
+        the best in the sampler study); ``"geometry"`` is the paper's sampler.
     intrinsics : needed by geometric samplers.
     seed, rng : the source of randomness (one of them; neither = fresh OS entropy).
     rgb : (H, W, 3) uint8 image, for samplers that look at the image.

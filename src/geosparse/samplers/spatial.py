@@ -58,7 +58,6 @@ __all__ = [
     "poisson_disk_by_proposal",
     "poisson_disk_radius_bound",
     "poisson_disk_start_radius",
-    "RECOMMENDED_SAMPLER",
     "MinDistance",
     "Weight",
     "START_FACTOR",
@@ -67,12 +66,3 @@ __all__ = [
     "pixel_weights",
     "drawable_weights",
 ]
-
-#: The sampler the command line uses unless told otherwise: in the sampler study
-#: (scripts/sampler_study.py, docs/study/report.md) reliability-weighted Poisson-disk sampling had
-#: the lowest completion MAE of all samplers, 8–31% below uniform at every K, in every setting
-#: (synthetic true depth, simulated Kinect, real Kinect frames; linear and colorization backends),
-#: while the paper's ``geometry`` sampler (β = 2) was 2–48% above uniform. ``sample()`` itself keeps
-#: ``geometry``,
-#: the paper's method, as its default.
-RECOMMENDED_SAMPLER = "poisson-disk:weight=geometry"

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import math
 from functools import partial
-from typing import Literal, Unpack
+from typing import Literal
 
 import numba
 import numpy as np
 
+from ..compat import Unpack
 from ..errors import ConfigError, NotEnoughPixelsError
 from ..geometry import ReliabilityOptions
 from ..geometry.normals_at import window_geometry

@@ -13,14 +13,13 @@ import numpy as np
 from matplotlib.patches import Patch
 
 from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS, reliability
-from ..viz import new_figure, save_figure, show_depth, show_error, show_reliability
+from ..viz import HOLE_COLOUR, new_figure, robust_range, save_figure, show_depth, show_error, show_reliability
 from .render import Scene
 from .surfaces import MATERIAL_NAMES
 
 __all__ = ["scene_figure", "save_scene_png", "HOLE_COLOUR"]
 
-#: RGB (0–1) of pixels without a sensor return in the pictures.
-HOLE_COLOUR = (1.0, 0.1, 0.6)
+# HOLE_COLOUR (re-exported): the pictures' one colour of pixels without depth (geosparse.viz)
 
 _MATERIAL_COLOURS = {0: (0.8, 0.8, 0.75), 1: (0.15, 0.15, 0.15), 2: (0.35, 0.55, 0.85), 3: (0.4, 0.9, 0.9)}
 
@@ -36,29 +35,28 @@ def scene_figure(
     """A matplotlib Figure of ``scene`` and its simulated raw depth ``raw`` ((H, W) m, 0 = hole)."""
     h, w = scene.shape
     holes = raw <= 0
-    vmax = float(np.percentile(scene.depth, 99))
+    vmin, vmax = robust_range(scene.depth, raw)  # one range for the truth and the sensor
     fig = new_figure(15.0, 2 * 5.0 * h / w + 1.0)
     ax = fig.add_subplot(2, 3, 1)
     ax.imshow(scene.rgb)
     ax.set_title("RGB")
     ax.set_axis_off()
-    show_depth(fig.add_subplot(2, 3, 2), scene.depth, "true depth [m]", vmin=0.0, vmax=vmax)
+    show_depth(fig.add_subplot(2, 3, 2), scene.depth, "true depth", vmin=vmin, vmax=vmax)
     ax = fig.add_subplot(2, 3, 3)
     lut = np.array([_MATERIAL_COLOURS.get(i, (1, 0, 0)) for i in range(max(MATERIAL_NAMES) + 1)])
     ax.imshow(lut[scene.material], interpolation="nearest")
     ax.legend(
         handles=[Patch(color=_MATERIAL_COLOURS[i], label=name) for i, name in MATERIAL_NAMES.items()],
-        loc="lower right",
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.01),
+        ncol=len(MATERIAL_NAMES),
+        frameon=False,
         fontsize=7,
-        framealpha=0.8,
     )
     ax.set_title("material")
     ax.set_axis_off()
     ax = fig.add_subplot(2, 3, 4)
-    show_depth(ax, raw, f"simulated sensor: {holes.mean():.1%} holes (magenta)", vmin=0.0, vmax=vmax)
-    overlay = np.zeros((h, w, 4))
-    overlay[holes] = (*HOLE_COLOUR, 1.0)
-    ax.imshow(overlay, interpolation="nearest")
+    show_depth(ax, raw, f"simulated sensor: {holes.mean():.1%} holes", vmin=vmin, vmax=vmax)
     score = (
         reliability(raw, scene.intrinsics, beta=beta, window=window) if (~holes).any() else np.zeros((h, w))
     )
@@ -67,7 +65,7 @@ def scene_figure(
     show_error(
         fig.add_subplot(2, 3, 6),
         np.where(holes, np.nan, error),
-        "|sensor − truth| [m]",
+        "|sensor − truth|",
         vmax=float(np.percentile(error[~holes], 99)) if (~holes).any() else 0.1,
     )
     if title:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..defaults import DEFAULT_SAMPLER
 from ..errors import ConfigError, NotEnoughPixelsError, UnknownNameError
 from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS
 from ..limits import check_count
@@ -116,7 +117,7 @@ def sample(
     depth,
     k: int,
     *,
-    sampler: str = "geometry",
+    sampler: str = DEFAULT_SAMPLER,
     intrinsics=None,
     generator: torch.Generator | None = None,
     beta: float = DEFAULT_BETA,
@@ -138,7 +139,7 @@ def sample(
         the paper's), ``"uniform"`` (valid pixels, every K-subset equally likely),
         ``"stratified"`` and ``"poisson-disk"`` (``weight=uniform|geometry``; ``min_distance``
         for a fixed Poisson-disk radius). ``pick=max`` of the NumPy stratified sampler is not
-        offered.
+        offered. Default :data:`~geosparse.samplers.DEFAULT_SAMPLER`, as everywhere.
     intrinsics : one :class:`~geosparse.Intrinsics`, a list of B, or a (B, 4) tensor
         ``fx, fy, cx, cy``; needed by every geometry weighting.
     generator : :class:`torch.Generator` on the depth's device; same seed, same draws.

@@ -24,7 +24,7 @@ from ..geometry import reliability
 from ..intrinsics import Intrinsics
 from ..limits import check_count, check_seed_value, count_range
 from ..options import parse_spec
-from ..samplers import available_samplers, sample
+from ..samplers import DEFAULT_SAMPLER, available_samplers, sample
 from ._workers import check_numba_in_worker
 
 __all__ = ["SparseDepthTransform"]
@@ -46,7 +46,9 @@ class SparseDepthTransform:
         (inclusive) for every sample, for training with varying density. With the ``given``
         sampler, K of the sample's own points (``given:all=true``: all of them, K unused).
     sampler : a registered sampler name or spec (``"geometry"``, ``"uniform"``,
-        ``"geometry:beta=4"``); ``sampler_options`` are merged over the spec's.
+        ``"geometry:beta=4"``); ``sampler_options`` are merged over the spec's. Default
+        :data:`~geosparse.samplers.DEFAULT_SAMPLER` (``"poisson-disk:weight=geometry"``), as
+        everywhere; ``"geometry"`` is the paper's sampler.
     seed : base seed of the random streams.
     with_reliability : also add ``reliability``, :func:`geosparse.reliability` of the depth
         with those sampler options it takes (``beta``, ``window``, the optional terms...);
@@ -80,7 +82,7 @@ class SparseDepthTransform:
     def __init__(
         self,
         k,
-        sampler: str = "geometry",
+        sampler: str = DEFAULT_SAMPLER,
         *,
         seed: int = 0,
         with_reliability: bool = False,
