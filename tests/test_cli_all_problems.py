@@ -33,7 +33,7 @@ def test_evaluate_reports_every_bad_input_together(tmp_path, capsys):
     assert any("missing.mat does not exist" in e for e in err)
     assert any("unknown option betta" in e for e in err)
     assert any("solver of backend 'colorization'" in e for e in err)
-    assert any("every K must be a positive integer" in e for e in err)
+    assert any("--k must be comma-separated integers from 1" in e for e in err)
 
 
 def test_sample_reports_missing_files_a_bad_spec_and_a_bad_output(tmp_path, capsys):
@@ -63,7 +63,9 @@ def test_one_problem_is_one_line(tmp_path, capsys):
 
 def test_train_reports_its_problems_together(tmp_path, capsys):
     pytest.importorskip("torch")
-    code = main(["train", "--steps", "0", "--sampler", "nope", "--out", str(tmp_path / "t")])
+    code = main(
+        ["train", "--steps", "5", "--k", "5-20000", "--sampler", "nope", "--out", str(tmp_path / "t")]
+    )
     assert code == 2 and not (tmp_path / "t").exists()
     err = _errors(capsys)
-    assert len(err) == 2 and "unknown sampler 'nope'" in err[0] and "steps must be" in err[1]
+    assert len(err) == 2 and "unknown sampler 'nope'" in err[0] and "k up to 20000" in err[1], err

@@ -73,8 +73,8 @@ WARMUP_FRACTION, FINAL_LR_FRACTION = 0.03, 0.05
 #: A ``minutes`` run validates about this many times (and at its first step).
 VALIDATIONS_PER_RUN = 10
 #: Seconds kept for the end of a ``minutes`` run beyond two validations (the final one and the
-#: calibration of the best model): the checkpoints, curves.png and run.json.
-FINAL_WRITE_S = 3.0
+#: calibration of the best model) and the files as long as they last took: a margin.
+FINAL_WRITE_S = 2.0
 
 
 def learning_rate(base: float, progress: float) -> float:
@@ -318,7 +318,9 @@ class _Run:
             state.best_val_mae, state.best_step = row["val_mae"], state.step
             numbers = {"step": state.step, "val_mae": row["val_mae"], "val_rmse": row["val_rmse"]}
             save_checkpoint(self.out / BEST, self.model, training={**self.training, **numbers})
-        clock.after_validation(time.perf_counter() - began)
+        validated = time.perf_counter()
+        write_curves(self.out / "curves.png", [*state.history, row])  # the curve so far, at every validation
+        clock.after_validation(validated - began, time.perf_counter() - validated)
 
     def _close(self, status: str) -> None:
         state = self.state
@@ -352,6 +354,7 @@ class _Clock:
         self.interval_start = self.step_clock = self.last_log = time.perf_counter()
         self.losses, self.samples, self.rate, self.done = [], 0, None, False
         self.furthest = 0.0
+        self.files_s, self.steps_this_call = 0.0, 0
 
     def progress(self, run: _Run) -> float:
         """Where the learning-rate schedule stands: steps done, or training time spent."""
@@ -364,22 +367,29 @@ class _Clock:
         return self.furthest
 
     def reserve(self) -> float:
-        """Seconds kept for the end: two validations and the files. A ``minutes`` run validates
-        after its first step (whose time, with the compilation of kernels, says little)."""
-        return (0.0 if self.validation_s is None else 2 * self.validation_s) + FINAL_WRITE_S
+        """Seconds kept for the end: two validations (the last one and the calibration of the best
+        model), the files (as long as they took at the last validation, twice) and a margin. A
+        ``minutes`` run validates after its first step (whose time, with the compilation of
+        kernels, says little)."""
+        if self.validation_s is None:
+            return FINAL_WRITE_S
+        return 2 * self.validation_s + 2 * self.files_s + FINAL_WRITE_S
 
     def after_step(self, epoch: int, batch: dict, loss: float, lr: float, run: _Run) -> dict:
         state = self.state
         state.step += 1
         now = time.perf_counter()
-        state.elapsed_s += now - self.step_clock
+        step_s = now - self.step_clock
+        state.elapsed_s += step_s
         self.step_clock = now
         self.losses.append(loss)
         self.samples += int(batch["rgb"].shape[0])
-        if self.by_time:
-            self.done = time.monotonic() + self.reserve() >= run.deadline
+        if self.by_time:  # stop unless another step of this one's length still fits
+            next_step = step_s if self.steps_this_call else 0.0  # the first one warms up
+            self.done = time.monotonic() + next_step + self.reserve() >= run.deadline
         else:
             self.done = finished(self.config, state)
+        self.steps_this_call += 1
         row = {"step": state.step, "epoch": epoch, "loss": loss, "lr": lr}
         timed = self.log_seconds is not None and now - self.last_log >= self.log_seconds
         if state.step % self.log_steps == 0 or self.done or timed:
@@ -395,8 +405,9 @@ class _Clock:
             return False
         return time.monotonic() - self.last_validation >= 60.0 * self.config.minutes / VALIDATIONS_PER_RUN
 
-    def after_validation(self, seconds: float) -> None:
-        self.validation_s = seconds
+    def after_validation(self, seconds: float, files_s: float) -> None:
+        self.validation_s, self.files_s = seconds, files_s
+        seconds += files_s
         self.last_validation = time.monotonic()
         # validation is neither training time nor throughput
         self.step_clock = time.perf_counter()
