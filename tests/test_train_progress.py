@@ -45,7 +45,7 @@ def test_a_minutes_run_stays_in_its_budget_and_renders_within_it(tmp_path):
     # more scenes than the budget can render: the run trains on those it rendered
     config = tiny_config(out, steps=None, minutes=budget_s / 60, scenes=4000, log_every=None)
     began = time.monotonic()
-    with pytest.warns(UserWarning, match="of the 4000 training scenes within the time budget"):
+    with pytest.warns(UserWarning, match="of the 4000 training scenes and"):
         result = train(config)
     wall = time.monotonic() - began
     run = json.loads((out / "run.json").read_text())

@@ -96,39 +96,43 @@ def scale_k_range(k: tuple[int, int], scale: int) -> tuple[int, int]:
     return max(1, round(k[0] / scale**2)), max(1, round(k[1] / scale**2))
 
 
-def render_scenes(config: TrainConfig, deadline: float | None = None) -> int:
-    """Render the synthetic scenes the run needs into its cache; the training scenes it may use.
+def render_scenes(config: TrainConfig, deadline: float | None = None) -> tuple[int, int]:
+    """Render the synthetic scenes the run needs into its cache; how many training and
+    validation scenes it may use.
 
-    ``deadline`` (``time.monotonic()`` seconds): stop rendering training scenes then (keeping at
-    least one batch), and say so in a warning; None renders all ``config.scenes``.
+    ``deadline`` (``time.monotonic()`` seconds): stop rendering then (keeping at least one batch
+    of validation and of training scenes), and say so in a warning; None renders them all.
     """
     width, height = config.size
-    caches = []
-    for scale in config.scales:
-        train = SceneCache(cache_root(config), TRAIN_SCENE_SEED, width * scale, height * scale)
-        val = SceneCache(cache_root(config), VALIDATION_SCENE_SEED, width * scale, height * scale)
-        if scale == config.scales[0]:
-            check_held_out(train.scene_seeds(config.scenes))
-        val.ensure(config.validation_scenes, config.progress, what="validation scenes")
-        caches.append(train)
-    least = min(config.scenes, config.batch)
-    ready = config.scenes
-    for cache in caches:
-        ready = min(ready, cache.ensure(ready, config.progress, deadline=deadline, least=least))
-    if ready < config.scenes:
+    sizes = [(width * scale, height * scale) for scale in config.scales]
+    train = [SceneCache(cache_root(config), TRAIN_SCENE_SEED, w, h) for w, h in sizes]
+    val = [SceneCache(cache_root(config), VALIDATION_SCENE_SEED, w, h) for w, h in sizes]
+    check_held_out(train[0].scene_seeds(config.scenes))
+    n_val = _render(val, config.validation_scenes, config, deadline, "validation scenes")
+    n_train = _render(train, config.scenes, config, deadline, "training scenes")
+    if (n_train, n_val) != (config.scenes, config.validation_scenes):
         warnings.warn(
-            f"rendered {ready} of the {config.scenes} training scenes within the time budget "
-            "(--minutes); training on those, and the next run into the same cache renders more",
+            f"rendered {n_train} of the {config.scenes} training scenes and {n_val} of the "
+            f"{config.validation_scenes} validation scenes within the time budget (--minutes); "
+            "the run uses those, and the next run into the same cache renders more",
             stacklevel=2,
         )
-    return ready
+    return n_train, n_val
+
+
+def _render(caches: list[SceneCache], count: int, config: TrainConfig, deadline, what: str) -> int:
+    """The scenes 0..n-1 rendered into every cache by ``deadline`` (at least one batch)."""
+    least = min(count, config.batch)
+    for cache in caches:
+        count = min(count, cache.ensure(count, config.progress, what=what, deadline=deadline, least=least))
+    return count
 
 
 def cache_root(config: TrainConfig) -> Path:
     return Path(config.cache) if config.cache else Path(config.out) / "cache"
 
 
-def _synthetic_parts(config: TrainConfig, scenes: int) -> tuple[list, list, dict]:
+def _synthetic_parts(config: TrainConfig, scenes: int, n_val: int) -> tuple[list, list, dict]:
     if config.dataset_options:
         raise ConfigError(
             f"the synthetic training data takes no dataset options, got {config.dataset_options}"
@@ -140,14 +144,11 @@ def _synthetic_parts(config: TrainConfig, scenes: int) -> tuple[list, list, dict
         train_cache = SceneCache(cache_root(config), TRAIN_SCENE_SEED, width * scale, height * scale)
         val_cache = SceneCache(cache_root(config), VALIDATION_SCENE_SEED, width * scale, height * scale)
         train.append((Concatenated([train_cache.frames(scenes, p) for p in config.protocols]), k))
-        val.append(
-            (Concatenated([val_cache.frames(config.validation_scenes, p) for p in config.protocols]), k)
-        )
+        val.append((Concatenated([val_cache.frames(n_val, p) for p in config.protocols]), k))
         sizes.append(f"{width * scale}x{height * scale} (K {k[0]}-{k[1]} per {width}x{height} crop)")
     description = {
         "train": f"synthetic dataset seed {TRAIN_SCENE_SEED}, frames 0..{scenes - 1}, at " + ", ".join(sizes),
-        "validation": f"synthetic dataset seed {VALIDATION_SCENE_SEED}, "
-        f"frames 0..{config.validation_scenes - 1}",
+        "validation": f"synthetic dataset seed {VALIDATION_SCENE_SEED}, frames 0..{n_val - 1}",
     }
     return train, val, description
 
@@ -184,11 +185,14 @@ class _Slice(Sequence):
         return self.frames[self.start + index]
 
 
-def build_data(config: TrainConfig, multiple: int, frames, scenes: int | None = None) -> TrainData:
-    """The run's data: ``frames`` of a dataset, or (synthetic) the first ``scenes`` cached
-    training scenes (default ``config.scenes``; render them first, :func:`render_scenes`)."""
+def build_data(
+    config: TrainConfig, multiple: int, frames, scenes: tuple[int, int] | None = None
+) -> TrainData:
+    """The run's data: ``frames`` of a dataset, or (synthetic) the first (training, validation)
+    ``scenes`` cached (default all of them; render them first, :func:`render_scenes`)."""
     if config.dataset == "synthetic":
-        parts = _synthetic_parts(config, config.scenes if scenes is None else scenes)
+        n_train, n_val = (config.scenes, config.validation_scenes) if scenes is None else scenes
+        parts = _synthetic_parts(config, n_train, n_val)
     else:
         parts = _dataset_parts(config, frames)
     train_parts, val_parts, description = parts
