@@ -467,7 +467,7 @@ def test_tiny_model_overfits_a_few_frames_far_below_linear(tmp_path):
         (["--sampler", "nonsense"], "unknown sampler"),
         (["--sampler", "uniform:beta=2"], "unknown option beta for sampler 'uniform'; it takes no options"),
         (["--dataset", "nope"], "unknown dataset"),
-        (["--dataset", "rgbd-folder", "--path", "/nonexistent/frames"], "not a folder"),
+        (["--dataset", "rgbd-folder", "--path", "/nonexistent/frames"], "/nonexistent/frames does not exist"),
         (["--batch", "0"], "--batch: must be an integer from 1 to"),
         (["--device", "tpu"], "device must be"),
         (["--widths", "8,x"], "--widths"),
