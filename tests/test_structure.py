@@ -113,7 +113,7 @@ TESTS = Path(__file__).resolve().parent
 
 #: Modules over the limit whose split is under way elsewhere (issue 23 splits the training loop);
 #: an entry must go once its module is split.
-BEING_SPLIT = {"geosparse.learn.training"}
+BEING_SPLIT: set[str] = set()
 
 
 def test_no_module_is_over_the_line_limit():
