@@ -152,6 +152,7 @@ def test_the_cli_completes_with_a_network_of_ones_own(tmp_path, weights, capsys)
     spec = _spec("MeanNet", weights=weights, inputs="rgb+sparse+mask")
     args = ["complete", "--rgb", tmp_path / "rgb.png", "--sparse", tmp_path / "sparse.npy", "--backend", spec]
     assert main([*map(str, args), "--out", str(tmp_path / "dense.npy")]) == 0
+    capsys.readouterr()
     np.testing.assert_allclose(
         np.load(tmp_path / "dense.npy"), sparse[sparse > 0].astype(np.float64).mean(), rtol=1e-6
     )
@@ -160,6 +161,7 @@ def test_the_cli_completes_with_a_network_of_ones_own(tmp_path, weights, capsys)
     spec = _spec("MeanNet", weights=pickle, inputs="rgb+sparse+mask")
     args = ["complete", "--rgb", tmp_path / "rgb.png", "--sparse", tmp_path / "sparse.npy", "--backend", spec]
     assert main([*map(str, args), "--out", str(tmp_path / "again.npy")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    # 10 m indoors draws the depth-range warning; the refusal is the one error line
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("warning: ")]
     assert len(err) == 1 and err[0].startswith("error: ") and "unsafe_pickle=true" in err[0]
     assert not (tmp_path / "again.npy").exists()
