@@ -391,3 +391,51 @@ def test_a_band_over_the_whole_mask_leaves_no_off_band_pixel():
     fields = band_errors(gt + 0.25, gt, np.ones(gt.shape, bool))
     assert fields["mae_edge_band"] == pytest.approx(0.25) and fields["rmse_edge_band"] == pytest.approx(0.25)
     assert math.isnan(fields["mae_off_band"]) and math.isnan(fields["rmse_off_band"])
+
+
+def test_the_truth_side_is_computed_once_per_frame_and_never_served_stale(monkeypatch):
+    from geosparse import memo
+    from geosparse.evaluation import edges
+
+    rng = np.random.default_rng(7)
+    rows, cols = np.mgrid[0:40, 0:50]
+    gt = (2.0 + (cols > 20) + 0.5 * (rows > 25) + 0.01 * rng.random((40, 50))).astype(np.float32)
+    mask = rng.random((40, 50)) > 0.1
+    preds = [gt + rng.normal(0, s, gt.shape).astype(np.float32) for s in (0.01, 0.2)]
+
+    def fresh(pred, truth, valid):
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(edges, "_TRUTH", memo.LastFrameCache())
+            return edges.edge_metrics(pred, truth, valid)
+
+    calls = []
+    real = edges._true_boundaries
+    monkeypatch.setattr(edges, "_true_boundaries", lambda *a: calls.append(1) or real(*a))
+    shared = [edges.edge_metrics(p, gt, mask) for p in preds]
+    assert len(calls) == 1  # one frame, two units: the truth's edges once
+    for pred, got in zip(preds, shared, strict=True):
+        assert got == fresh(pred, gt, mask)
+    changed = gt.copy()
+    changed[:, 35:] += 1.0  # another step: other true edges and band
+    assert edges.edge_metrics(preds[0], changed, mask) == fresh(preds[0], changed, mask)
+    assert edges.edge_metrics(preds[0], changed, mask) != shared[0]
+    other_mask = mask.copy()
+    other_mask[:, :10] = False
+    assert edges.edge_metrics(preds[0], gt, other_mask) == fresh(preds[0], gt, other_mask)
+
+
+def test_truncated_distances_are_those_of_the_distance_transform():
+    from scipy import ndimage
+
+    from geosparse.evaluation.edges import _truncated_distances
+
+    rng = np.random.default_rng(3)
+    for share, limit in ((0.002, 10.0), (0.02, 10.0), (0.05, 2.5), (0.0, 10.0)):
+        features = rng.random((60, 80)) < share
+        rows, cols = np.nonzero(rng.random((60, 80)) < 0.3)
+        expected = (
+            np.minimum(ndimage.distance_transform_edt(~features)[rows, cols], limit)
+            if features.any()
+            else np.full(rows.size, limit)
+        )
+        np.testing.assert_array_equal(_truncated_distances(features, rows, cols, limit), expected)

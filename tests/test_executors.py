@@ -208,3 +208,15 @@ def test_an_evaluation_in_worker_processes_records_what_one_process_does(tmp_pat
     assert len(runs[1]) == 24 and runs[1] == runs[2]
     for name in ("summary.csv", "summary.md"):
         assert (tmp_path / "1" / name).read_text() == (tmp_path / "2" / name).read_text()
+
+
+def test_idle_cpus_leave_out_the_load_of_other_work(monkeypatch):
+    import os
+
+    from geosparse.executors import idle_cpus
+
+    for load, expected in ((0.2, 2), (1.4, 2), (2.0, 1), (14.8, 1)):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+        assert idle_cpus(2) == expected
+    monkeypatch.setattr(os, "getloadavg", lambda: (3.0, 3.0, 3.0))
+    assert idle_cpus(8) == 6

@@ -47,6 +47,7 @@ __all__ = [
     "ProcessSession",
     "EXECUTORS",
     "auto_workers",
+    "idle_cpus",
     "usable_cpus",
     "MIN_UNITS_FOR_PROCESSES",
     "THREAD_VARIABLES",
@@ -123,11 +124,25 @@ def usable_cpus() -> int:
         return os.cpu_count() or 1
 
 
+def idle_cpus(cpus: int | None = None) -> int:
+    """The CPUs not busy with other work: ``cpus`` (default :func:`usable_cpus`) less the
+    1-minute load average beyond this process's own 1, at least 1 (all of them where the
+    system has no load average)."""
+    cpus = usable_cpus() if cpus is None else cpus
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average (Windows)
+        return cpus
+    return max(1, min(cpus, cpus - round(load) + 1))
+
+
 def auto_workers(n_frames: int, n_units: int, cpus: int, single_process: bool = False) -> int:
     """The default number of worker processes: one per CPU (at most one per frame, a frame being
     the smallest piece of work) when the run has two frames or more and at least
     :data:`MIN_UNITS_FOR_PROCESSES` units on a machine with two CPUs or more; otherwise 1 (this
-    process). A job that must stay in one process (``single_process``: a backend that holds a
+    process). ``cpus`` is the CPUs to use (the default executor passes :func:`idle_cpus`: on a
+    machine that other work keeps busy, more processes only share the same CPUs, and measured
+    slower). A job that must stay in one process (``single_process``: a backend that holds a
     large model, such as ``marigold-dc``) gets 1."""
     if single_process or cpus < 2 or n_frames < 2 or n_units < MIN_UNITS_FOR_PROCESSES:
         return 1
@@ -137,7 +152,8 @@ def auto_workers(n_frames: int, n_units: int, cpus: int, single_process: bool = 
 class LocalExecutor:
     """Run on this machine.
 
-    workers : None (default) lets :func:`auto_workers` choose from the tasks of the run; 1 runs
+    workers : None (default) lets :func:`auto_workers` choose from the tasks of the run and the
+        idle CPUs (:func:`idle_cpus`); 1 runs
         them one after another in this process (the frame worker opened once, before any
         task); N > 1 spreads the frames over N worker processes.
     threads_per_worker : the BLAS, OpenMP and numba threads of each worker process (default 1,
@@ -187,7 +203,7 @@ class ProcessSession:
         tasks = list(tasks)
         n_units = sum(len(t.units) for t in tasks)
         single = bool(getattr(self._job, "single_process", False))
-        self.workers = self._asked or auto_workers(len(tasks), n_units, usable_cpus(), single)
+        self.workers = self._asked or auto_workers(len(tasks), n_units, idle_cpus(), single)
         if self.workers == 1:
             if self._local is None:
                 self._local = self._job.open()

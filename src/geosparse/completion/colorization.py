@@ -44,7 +44,6 @@ CG, is a different system with a 5×5 stencil; its direct solve took 49 s, so it
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -54,6 +53,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import linalg as splinalg
 
 from ..errors import ConfigError
+from ..memo import LastFrameCache
 from ..options import POSITIVE, Range, check_fields
 from . import multigrid
 from .interpolation import linear_fill
@@ -202,31 +202,14 @@ def _system(weights, values):
     return stencil, rhs
 
 
-class _FrameCache:
-    """What a frame's units share: the image's grey level, its normalised affinities and (for
-    the direct solver) the sparse Laplacian, for the last image seen, keyed by its content
-    (a 128-bit BLAKE2 digest, ≈ 1 ms at 640×480), so that the units of a frame (every K,
-    sampler and seed) compute them once and a changed image is never served stale ones."""
-
-    def __init__(self):
-        self._key, self._entry = None, {}
-
-    def get(self, rgb: np.ndarray, name: str, make):
-        rgb = np.ascontiguousarray(rgb)
-        key = (rgb.shape, rgb.dtype.str, hashlib.blake2b(rgb.data, digest_size=16).digest())
-        if key != self._key:
-            self._key, self._entry = key, {}
-        if name not in self._entry:
-            self._entry[name] = make()
-        return self._entry[name]
-
-
-_FRAME = _FrameCache()
+#: The image's affinities (and Laplacian), for the units of one frame (:mod:`geosparse.memo`).
+_FRAME = LastFrameCache()
 
 
 def frame_weights(rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 9) float64 normalised affinities w_rs of the image (cached per image)."""
-    return _FRAME.get(rgb, "weights", lambda: _normalised_weights(grey_level(rgb)))
+    """(H, W, 9) float64 normalised affinities w_rs of the (H, W, 3) uint8 image, computed once
+    per image (the last image's are kept, ≈ 22 MB at 640×480)."""
+    return _FRAME.get((rgb,), "weights", lambda: _normalised_weights(grey_level(rgb)))
 
 
 def colorization_system(
@@ -287,7 +270,7 @@ class ColorizationBackend:
         known = sparse_depth.ravel() > 0
         values = sparse_depth.ravel().astype(np.float64)
         laplacian = _FRAME.get(
-            rgb,
+            (rgb,),
             "laplacian",
             lambda: sparse.identity(known.size, format="csr") - colorization_affinity(grey_level(rgb)),
         )

@@ -12,15 +12,19 @@ Two families, both on the pixels of an evaluation mask (the MAE's pixels):
   :func:`edge_band`) and outside it.
 
 :func:`edge_metrics` gives all the fields of :data:`EDGE_NAMES`; undefined ones are NaN (``null``
-in a record).
+in a record). What depends on the truth and the mask alone (the fill of the normalisation, the
+true edges and the distance to them, the band) is computed once for the units of a frame and
+kept for the last (truth, mask) seen (:mod:`geosparse.memo`).
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy import ndimage
 
 from ..errors import ShapeMismatchError
+from ..memo import LastFrameCache, content_key
 
 __all__ = [
     "edge_metrics",
@@ -74,9 +78,10 @@ def edge_metrics(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> dict[str
             f"prediction {pred.shape}, GT {gt.shape} and mask {np.shape(mask)} differ in size"
         )
     mask = np.asarray(mask, dtype=bool) & (gt > 0)
-    eps_acc, eps_comp = depth_boundary_errors(pred, gt, mask)
+    key = content_key(gt, mask)  # the truth's side is shared by the units of a frame
+    eps_acc, eps_comp = depth_boundary_errors(pred, gt, mask, key=key)
     fields = {"eps_acc": eps_acc, "eps_comp": eps_comp}
-    fields.update(band_errors(pred, gt, mask))
+    fields.update(band_errors(pred, gt, mask, key=key))
     return fields
 
 
@@ -181,7 +186,12 @@ def _non_maximum(magnitude: np.ndarray, gx: np.ndarray, gy: np.ndarray, low: flo
 
 
 def depth_boundary_errors(
-    pred: np.ndarray, gt: np.ndarray, mask: np.ndarray, max_distance: float = MAX_EDGE_DISTANCE_PX
+    pred: np.ndarray,
+    gt: np.ndarray,
+    mask: np.ndarray,
+    max_distance: float = MAX_EDGE_DISTANCE_PX,
+    *,
+    key: tuple | None = None,
 ) -> tuple[float, float]:
     """iBims-1 depth-boundary errors ``(eps_acc, eps_comp)``, pixels.
 
@@ -203,26 +213,64 @@ def depth_boundary_errors(
     pred, gt : (H, W) float, metres.
     mask : (H, W) bool.
     max_distance : θ, pixels.
+    key : :func:`geosparse.memo.content_key` of (gt, mask), when the caller has it.
     """
     mask = np.asarray(mask, dtype=bool)
-    if not mask.any():
+    truth = _TRUTH.get((gt, mask), "boundaries", lambda: _true_boundaries(gt, mask), key)
+    if truth is None:
         return float("nan"), float("nan")
-    fill_index = _fill_index(mask)  # shared: the one costly step of the normalisation
-    gt_norm = normalise_depth(gt, gt, mask, fill_index)
-    if gt_norm is None:
-        return float("nan"), float("nan")
-    true_edges = canny_edges(gt_norm) & mask
-    if not true_edges.any():
-        return float("nan"), float("nan")
+    fill_index, to_true, true_edges = truth
     pred_edges = canny_edges(normalise_depth(pred, gt, mask, fill_index)) & mask
     if not pred_edges.any():
         return float(max_distance), float(max_distance)
-    to_true = ndimage.distance_transform_edt(~true_edges)[pred_edges]
+    to_true = to_true[pred_edges]
     near = to_true[to_true < max_distance]
     eps_acc = float(near.mean()) if near.size else float(max_distance)
-    to_pred = ndimage.distance_transform_edt(~pred_edges)[true_edges]
-    eps_comp = float(np.minimum(to_pred, max_distance).mean())
+    rows, cols = np.nonzero(true_edges)
+    eps_comp = float(_truncated_distances(pred_edges, rows, cols, float(max_distance)).mean())
     return eps_acc, eps_comp
+
+
+@numba.njit(cache=True)
+def _truncated_distances(features, rows, cols, limit):
+    """(N,) float64 min(Euclidean distance from pixel (rows[i], cols[i]) to the nearest True of
+    ``features``, ``limit``): the truncated distance transform at N pixels, by searching the
+    (2⌈limit⌉ + 1)² window around each (the same values as
+    ``np.minimum(distance_transform_edt(~features), limit)`` there, at a cost set by the window
+    rather than by the image)."""
+    h, w = features.shape
+    reach = int(np.ceil(limit))
+    out = np.empty(rows.size)
+    for i in range(rows.size):
+        r, c = rows[i], cols[i]
+        best = reach * reach * 2 + 1
+        for y in range(max(0, r - reach), min(h, r + reach + 1)):
+            for x in range(max(0, c - reach), min(w, c + reach + 1)):
+                if features[y, x]:
+                    d = (y - r) * (y - r) + (x - c) * (x - c)
+                    if d < best:
+                        best = d
+        out[i] = min(np.sqrt(best), limit)
+    return out
+
+
+#: What the edge metrics of a frame's units share (:mod:`geosparse.memo`).
+_TRUTH = LastFrameCache()
+
+
+def _true_boundaries(gt: np.ndarray, mask: np.ndarray):
+    """(fill index, distance to the nearest true edge pixel, true edges) of the truth on
+    ``mask``; None where the boundary errors are undefined (empty mask, constant truth, no edge)."""
+    if not mask.any():
+        return None
+    fill_index = _fill_index(mask)  # shared: the one costly step of the normalisation
+    gt_norm = normalise_depth(gt, gt, mask, fill_index)
+    if gt_norm is None:
+        return None
+    true_edges = canny_edges(gt_norm) & mask
+    if not true_edges.any():
+        return None
+    return fill_index, ndimage.distance_transform_edt(~true_edges), true_edges
 
 
 # ----------------------------------------------------------------------------- band errors
@@ -274,9 +322,12 @@ def band_errors(
     mask: np.ndarray,
     threshold: float = DISCONTINUITY_REL,
     radius: float = BAND_RADIUS_PX,
+    *,
+    key: tuple | None = None,
 ) -> dict[str, float]:
     """MAE and RMSE (metres) of ``pred`` on the pixels of ``mask`` inside the band around the truth's
-    discontinuities (:func:`discontinuities`, :func:`edge_band`) and outside it.
+    discontinuities (:func:`discontinuities`, :func:`edge_band`) and outside it. ``key``: as in
+    :func:`depth_boundary_errors`.
 
     Returns
     -------
@@ -285,7 +336,12 @@ def band_errors(
     when the band covers the whole mask.
     """
     mask = np.asarray(mask, dtype=bool)
-    band = edge_band(discontinuities(gt, mask, threshold), radius) & mask
+    band = _TRUTH.get(
+        (gt, mask),
+        f"band {threshold!r} {radius!r}",
+        lambda: edge_band(discontinuities(gt, mask, threshold), radius) & mask,
+        key,
+    )
     nan = float("nan")
     if not band.any():
         return {"mae_edge_band": nan, "rmse_edge_band": nan, "mae_off_band": nan, "rmse_off_band": nan}
