@@ -19,8 +19,8 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--executor",
         default="local",
-        help="local: on this machine (default), in worker processes for runs of 64 units or more "
-        "and in this process otherwise (docs/speed.md); ray: on Ray workers "
+        help="local: on this machine (default): in worker processes for runs of 64 units or more "
+        "when CPUs are idle, else in this process (docs/speed.md); ray: on Ray workers "
         "(pip install 'geosparse[ray]'; a local Ray instance unless --ray-address is given); "
         f"one of {EXECUTORS.describe()}",
     )
@@ -32,8 +32,8 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--workers",
         type=count(1, MAX_PROCESSES),
-        help=f"worker processes, 1 to {MAX_PROCESSES} (local; 1 = this process; default: one per CPU "
-        "for runs of 64 units or more on 2 frames or more, each with one thread) or Ray workers "
+        help=f"worker processes, 1 to {MAX_PROCESSES} (local; 1 = this process; default: one per idle "
+        "CPU for runs of 64 units or more on 2 frames or more, each with one thread) or Ray workers "
         "(default: as many as the cluster's CPUs and GPUs hold)",
     )
     group.add_argument("--gpus-per-worker", type=float, help="GPUs each Ray worker reserves (default 0)")
