@@ -394,7 +394,6 @@ def test_a_band_over_the_whole_mask_leaves_no_off_band_pixel():
 
 
 def test_the_truth_side_is_computed_once_per_frame_and_never_served_stale(monkeypatch):
-    from geosparse import memo
     from geosparse.evaluation import edges
 
     rng = np.random.default_rng(7)
@@ -402,17 +401,17 @@ def test_the_truth_side_is_computed_once_per_frame_and_never_served_stale(monkey
     gt = (2.0 + (cols > 20) + 0.5 * (rows > 25) + 0.01 * rng.random((40, 50))).astype(np.float32)
     mask = rng.random((40, 50)) > 0.1
     preds = [gt + rng.normal(0, s, gt.shape).astype(np.float32) for s in (0.01, 0.2)]
+    other = np.full(gt.shape, 3.0, np.float32)
 
     def fresh(pred, truth, valid):
-        with pytest.MonkeyPatch.context() as patch:
-            patch.setattr(edges, "_TRUTH", memo.LastFrameCache())
-            return edges.edge_metrics(pred, truth, valid)
+        edges.edge_metrics(other, other, valid)  # another frame first: nothing of truth's is kept
+        return edges.edge_metrics(pred, truth, valid)
 
     calls = []
-    real = edges._true_boundaries
-    monkeypatch.setattr(edges, "_true_boundaries", lambda *a: calls.append(1) or real(*a))
+    real = edges.canny_edges
+    monkeypatch.setattr(edges, "canny_edges", lambda image, *a: calls.append(1) or real(image, *a))
     shared = [edges.edge_metrics(p, gt, mask) for p in preds]
-    assert len(calls) == 1  # one frame, two units: the truth's edges once
+    assert len(calls) == 3  # one frame, two units: the truth's edges once, each prediction's once
     for pred, got in zip(preds, shared, strict=True):
         assert got == fresh(pred, gt, mask)
     changed = gt.copy()
@@ -427,7 +426,7 @@ def test_the_truth_side_is_computed_once_per_frame_and_never_served_stale(monkey
 def test_truncated_distances_are_those_of_the_distance_transform():
     from scipy import ndimage
 
-    from geosparse.evaluation.edges import _truncated_distances
+    from geosparse.evaluation.edges import truncated_distances
 
     rng = np.random.default_rng(3)
     for share, limit in ((0.002, 10.0), (0.02, 10.0), (0.05, 2.5), (0.0, 10.0)):
@@ -438,4 +437,4 @@ def test_truncated_distances_are_those_of_the_distance_transform():
             if features.any()
             else np.full(rows.size, limit)
         )
-        np.testing.assert_array_equal(_truncated_distances(features, rows, cols, limit), expected)
+        np.testing.assert_array_equal(truncated_distances(features, rows, cols, limit), expected)

@@ -35,6 +35,7 @@ __all__ = [
     "discontinuities",
     "edge_band",
     "band_errors",
+    "truncated_distances",
     "CANNY_SIGMA_PX",
     "CANNY_LOW",
     "CANNY_HIGH",
@@ -227,12 +228,12 @@ def depth_boundary_errors(
     near = to_true[to_true < max_distance]
     eps_acc = float(near.mean()) if near.size else float(max_distance)
     rows, cols = np.nonzero(true_edges)
-    eps_comp = float(_truncated_distances(pred_edges, rows, cols, float(max_distance)).mean())
+    eps_comp = float(truncated_distances(pred_edges, rows, cols, float(max_distance)).mean())
     return eps_acc, eps_comp
 
 
 @numba.njit(cache=True)
-def _truncated_distances(features, rows, cols, limit):
+def truncated_distances(features, rows, cols, limit):
     """(N,) float64 min(Euclidean distance from pixel (rows[i], cols[i]) to the nearest True of
     ``features``, ``limit``): the truncated distance transform at N pixels, by searching the
     (2⌈limit⌉ + 1)² window around each (the same values as
