@@ -28,7 +28,7 @@ def test_rows_of_the_csv_are_enough_for_a_curve_and_deterministic(tmp_path):
     assert log_every_steps(config(steps=100_000)) == 25  # never more than 25 steps apart
     assert log_every_steps(config(steps=1000, log_every=7)) == 7
     assert log_every_seconds(config(steps=1000)) is None  # a run of steps logs by step alone
-    assert log_every_seconds(config(minutes=1)) == 1.0  # 60 rows a minute at most, >= 20 for any
+    assert log_every_seconds(config(minutes=1)) == 0.6  # 100 rows a minute at most
     assert log_every_seconds(config(minutes=60)) == 36.0
 
 

@@ -62,7 +62,7 @@ def add_parser(subparsers, summary: str) -> None:
         type=minutes,
         help=f"the whole command's time budget in minutes, at most {MAX_MINUTES}: rendering the "
         "synthetic scenes (at most "
-        "40%% of it; the next run renders more), training, validation and the final files; the "
+        "25%% of it; the next run renders more), training, validation and the final files; the "
         "step count then depends on the machine",
     )
     p.add_argument("--batch", type=count(), default=8, help=f"samples per step, 1 to {MAX_COUNT} (default 8)")

@@ -226,7 +226,7 @@ def log_every_steps(config: TrainConfig) -> int:
 
 def log_every_seconds(config: TrainConfig) -> float | None:
     """Seconds between two rows of a ``minutes`` run (about :data:`TARGET_LOG_ROWS` of them,
-    at least one a second); None for a run of ``steps`` (logged by step alone: deterministic)."""
+    at most four a second); None for a run of ``steps`` (logged by step alone: deterministic)."""
     if config.minutes is None or config.log_every is not None:
         return None
-    return max(1.0, 60.0 * config.minutes / TARGET_LOG_ROWS)
+    return max(0.25, 60.0 * config.minutes / TARGET_LOG_ROWS)

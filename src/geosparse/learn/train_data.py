@@ -10,6 +10,7 @@ on those, and the next run into the same cache renders more (:func:`render_scene
 from __future__ import annotations
 
 import signal
+import time
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -49,7 +50,7 @@ __all__ = [
 #: Seed of the validation samples: the same inputs for every training seed, so runs compare.
 VALIDATION_SEED = 0
 #: Share of a ``minutes`` run's time left that rendering training scenes may take.
-RENDER_SHARE = 0.4
+RENDER_SHARE = 0.25
 _ORDER_STREAM = 11
 
 
@@ -108,7 +109,9 @@ def render_scenes(config: TrainConfig, deadline: float | None = None) -> tuple[i
     train = [SceneCache(cache_root(config), TRAIN_SCENE_SEED, w, h) for w, h in sizes]
     val = [SceneCache(cache_root(config), VALIDATION_SCENE_SEED, w, h) for w, h in sizes]
     check_held_out(train[0].scene_seeds(config.scenes))
-    n_val = _render(val, config.validation_scenes, config, deadline, "validation scenes")
+    # the validation scenes may take half of the rendering's time: the rest is for training scenes
+    val_deadline = None if deadline is None else time.monotonic() + (deadline - time.monotonic()) / 2
+    n_val = _render(val, config.validation_scenes, config, val_deadline, "validation scenes")
     n_train = _render(train, config.scenes, config, deadline, "training scenes")
     if (n_train, n_val) != (config.scenes, config.validation_scenes):
         warnings.warn(
