@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -350,7 +351,14 @@ def test_cli_complete_with_the_plugin_by_both_names(example_plugin, tmp_path, ca
         main(["complete", "--help"])
     assert done.value.code == 0
     listing = "".join(capsys.readouterr().out.split())  # argparse wraps lines, even inside names
-    assert "(colorization,idw,learned,linear,marigold-dc,nearest,torch-module,orpy:module:factory;" in listing
+    # other test modules register backends of their own when collected: the listing holds at least these
+    listed = re.search(r"\(([^()]*),orpy:module:factory;", listing)
+    assert listed is not None, listing
+    names = listed.group(1).split(",")
+    assert names == sorted(names)
+    assert {"colorization", "idw", "learned", "linear", "marigold-dc", "nearest", "torch-module"} <= set(
+        names
+    )
     for i, spec in enumerate(["idw:power=1", f"{IDW},power=1"]):
         args = ["complete", "--rgb", tmp_path / "rgb.png", "--sparse", tmp_path / "sparse.npy"]
         assert main([*map(str, args), "--backend", spec, "--out", str(tmp_path / f"d{i}.npy")]) == 0
