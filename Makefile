@@ -11,7 +11,12 @@ MUTATE_STAMP := $(VENV)/.installed-mutate
 PYTHON_OLDEST ?= 3.10
 PYTHON_NEWEST ?= 3.13
 
-.PHONY: venv test test-oldest test-newest lint demo bench mutate clean
+LINTED := src tests benchmarks examples scripts
+# `make test` leaves out the tests marked slow (docs/testing.md); `make test-all` and CI run them too.
+PYTEST := $(BIN)/python -m pytest -q
+DOCTESTS := $(PYTEST) --doctest-modules src/geosparse
+
+.PHONY: venv test test-slow test-all test-oldest test-newest lint typecheck check demo bench bench-check mutate clean
 
 venv: $(STAMP)
 
@@ -21,10 +26,16 @@ $(STAMP): pyproject.toml Makefile
 	$(BIN)/python -m pip install --quiet -e '.[$(EXTRAS)]'
 	touch $@
 
-test: venv
-	$(BIN)/ruff format --check --no-cache src tests benchmarks examples scripts
-	$(BIN)/ruff check --no-cache src tests benchmarks examples scripts
-	$(BIN)/python -m pytest -q
+test: lint
+	$(PYTEST) -m "not slow"
+	$(DOCTESTS)
+
+test-slow: venv
+	$(PYTEST) -m slow
+
+test-all: lint
+	$(PYTEST)
+	$(DOCTESTS)
 
 # A fresh venv on that Python, the package without extras, the core tests (scripts/test_python.sh).
 test-oldest:
@@ -34,18 +45,32 @@ test-newest:
 	scripts/test_python.sh $(PYTHON_NEWEST) .venv-newest $(SKIP_MISSING)
 
 lint: venv
-	$(BIN)/ruff format --check --no-cache src tests benchmarks examples scripts
-	$(BIN)/ruff check --no-cache src tests benchmarks examples scripts
+	$(BIN)/ruff format --check --no-cache $(LINTED)
+	$(BIN)/ruff check --no-cache $(LINTED)
+
+# mypy's settings (what it checks, how strictly) are in pyproject.toml, [tool.mypy]
+typecheck: venv
+	$(BIN)/mypy
+
+check: lint typecheck
 
 demo: venv
 	$(BIN)/geosparse demo --out demo-output
 
+# Open3D (the benchmark's peer) needs two system libraries; this says which are missing and installs
+# nothing outside .venv (docs/speed.md).
+bench-check:
+	@missing=""; for lib in libusb-1.0.so.0 libgomp.so.1; do \
+	  ldconfig -p | grep -q "$$lib" || missing="$$missing $$lib"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "missing system libraries:$$missing (Open3D needs them: on Debian/Ubuntu apt-get install libusb-1.0-0 libgomp1)"; \
+	  exit 1; fi
+
 $(BENCH_STAMP): $(STAMP)
-	@ldconfig -p | grep -q libusb-1.0 || { command -v apt-get >/dev/null && apt-get install -y -qq libusb-1.0-0 libgomp1 >/dev/null; } || echo "open3d needs libusb-1.0-0 and libgomp1 (apt-get install libusb-1.0-0 libgomp1)"
 	$(BIN)/python -m pip install --quiet -e '.[$(EXTRAS),bench]'
 	touch $@
 
-bench: $(BENCH_STAMP)
+bench: bench-check $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_sampler.py
 
 $(MUTATE_STAMP): $(STAMP)

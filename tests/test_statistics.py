@@ -73,3 +73,25 @@ def test_significance_follows_the_interval():
     assert worse.significant and worse.ci_low > 0 and worse.n == 30
     assert better.significant and better.ci_high < 0
     assert better.mean_difference == pytest.approx(-0.02, abs=0.002)
+
+
+@pytest.mark.parametrize("n", [3, 12, 40])
+def test_paired_bootstrap_equals_scipy_percentile_bootstrap(n):
+    """scipy.stats.bootstrap (paired, percentile) with the same generator draws the same resamples:
+    the hand-written interval equals it (docs/development.md says why the project keeps its own)."""
+    from scipy import stats
+
+    rng = np.random.default_rng(n)
+    a, b = rng.lognormal(-2.0, 0.6, n), rng.lognormal(-2.1, 0.6, n)
+    mean, low, high = paired_bootstrap_ci(a, b, n_resamples=2000, seed=7)
+    reference = stats.bootstrap(
+        (a, b),
+        lambda x, y, axis=-1: np.mean(x - y, axis=axis),
+        paired=True,
+        vectorized=True,
+        n_resamples=2000,
+        method="percentile",
+        rng=np.random.default_rng(7),
+    ).confidence_interval
+    assert mean == pytest.approx(np.mean(a - b), rel=1e-12)
+    np.testing.assert_allclose([low, high], [reference.low, reference.high], rtol=1e-12, atol=1e-15)

@@ -53,6 +53,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numba
 import numpy as np
@@ -78,7 +79,7 @@ STAGNATION = 0.99
 #: An ILU pivot below this fraction of its row's diagonal is replaced by the diagonal.
 PIVOT_FLOOR = 1e-10
 # error_model="numpy": no zero-division checks in the loops (the guards are explicit).
-_JIT = dict(cache=True, error_model="numpy", fastmath={"contract"})
+_JIT: dict[str, Any] = dict(cache=True, error_model="numpy", fastmath={"contract"})
 
 
 @numba.njit(**_JIT)

@@ -22,6 +22,7 @@ These are numba kernels for the package's own normal estimators; the public esti
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -58,8 +59,8 @@ DEGENERACY_RATIO = 1e-9
 # The per-pixel solve, written without early exits and inlined into the loops
 # over a chunk of pixels, so that those loops vectorise.
 # error_model="numpy": no zero-division checks, so loops vectorise; "contract": fused multiply-adds
-JIT = dict(cache=True, error_model="numpy", fastmath={"contract"})
-INLINE = dict(JIT, inline="always")
+JIT: dict[str, Any] = dict(cache=True, error_model="numpy", fastmath={"contract"})
+INLINE: dict[str, Any] = dict(JIT, inline="always")
 
 
 @numba.njit(**INLINE)
