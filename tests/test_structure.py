@@ -207,3 +207,72 @@ def test_the_tests_use_no_private_name_of_the_package():
         if hits := private_reach_ins(path, "tests"):
             found[path.name] = hits
     assert found == {}, found
+
+
+#: The front door: the namespaces whose ``__all__`` is the public API (docs/development.md).
+FRONT_DOOR = [
+    "geosparse",
+    "geosparse.geometry",
+    "geosparse.samplers",
+    "geosparse.completion",
+    "geosparse.datasets",
+    "geosparse.evaluation",
+    "geosparse.torch",
+]
+
+
+def _unannotated(fn, label: str) -> list[str]:
+    """``label(param)`` for each parameter of ``fn`` without an annotation, ``label -> ?`` for a
+    missing return annotation (``__init__`` excepted)."""
+    import inspect
+
+    annotations = getattr(fn, "__annotations__", {})
+    found = [
+        f"{label}({name})"
+        for name in inspect.signature(fn).parameters
+        if name not in ("self", "cls") and name not in annotations
+    ]
+    if "return" not in annotations and fn.__name__ != "__init__":
+        found.append(f"{label} -> ?")
+    return found
+
+
+def _front_door_gaps(module_name: str) -> list[str]:
+    import dataclasses
+    import importlib
+    import inspect
+    from typing import Protocol
+
+    module = importlib.import_module(module_name)
+    gaps: list[str] = []
+    for name in module.__all__:
+        obj = getattr(module, name)
+        label = f"{module_name}.{name}"
+        if inspect.isclass(obj) and obj.__module__.startswith("geosparse"):
+            protocol = Protocol in obj.__mro__
+            for attr, member in vars(obj).items():
+                if attr.startswith("_") and attr != "__init__":
+                    continue
+                if attr == "__init__" and (protocol or dataclasses.is_dataclass(obj)):
+                    continue  # written by typing or dataclasses from the annotated fields
+                member = member.fget if isinstance(member, property) else member
+                member = member.__func__ if isinstance(member, (staticmethod, classmethod)) else member
+                if inspect.isfunction(member):
+                    gaps += _unannotated(member, f"{label}.{attr}")
+        elif inspect.isfunction(obj):
+            gaps += _unannotated(obj, label)
+    return gaps
+
+
+@pytest.mark.parametrize("module_name", FRONT_DOOR)
+def test_the_front_door_is_annotated(module_name):
+    if module_name == "geosparse.torch":
+        pytest.importorskip("torch")
+    assert _front_door_gaps(module_name) == []
+
+
+def test_the_annotation_check_sees_a_gap():
+    def documented(depth, k: int = 1):
+        return depth
+
+    assert _unannotated(documented, "f") == ["f(depth)", "f -> ?"]

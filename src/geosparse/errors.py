@@ -37,7 +37,7 @@ class GeosparseError(Exception):
     ``remedies`` are the :class:`Remedy` phrases of the message (keyword only; none by default).
     """
 
-    def __init__(self, *args, remedies: tuple[Remedy, ...] = ()):
+    def __init__(self, *args: object, remedies: tuple[Remedy, ...] = ()) -> None:
         super().__init__(*args)
         self.remedies = tuple(remedies)
 

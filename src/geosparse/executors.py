@@ -32,6 +32,7 @@ import signal
 from collections.abc import Hashable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
@@ -39,6 +40,7 @@ from .limits import MAX_PROCESSES, check_count
 from .registry import Registry
 
 __all__ = [
+    "Executor",
     "FrameTask",
     "FrameJob",
     "FrameWorker",
@@ -84,6 +86,14 @@ class FrameJob(Protocol):
     def open(self) -> FrameWorker: ...
 
     def lost(self, unit: Hashable, message: str) -> Any: ...
+
+
+class Executor(Protocol):
+    """What runs a job's frames: :class:`LocalExecutor`, the Ray executor
+    (:mod:`geosparse.distributed`) or one of one's own; ``start`` gives the session the frames
+    are submitted to, closed when the block ends."""
+
+    def start(self, job: FrameJob) -> AbstractContextManager[Any]: ...
 
 
 class LocalSession:

@@ -13,10 +13,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import DepthFileError, IntrinsicsError, Remedy, UnknownNameError
 
-__all__ = ["Intrinsics", "PRESETS"]
+__all__ = ["Intrinsics", "IntrinsicsLike", "PRESETS"]
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,9 @@ class Intrinsics:
         return PRESETS[key]
 
     @classmethod
-    def from_matrix(cls, matrix, width: int | None = None, height: int | None = None) -> Intrinsics:
+    def from_matrix(
+        cls, matrix: ArrayLike, width: int | None = None, height: int | None = None
+    ) -> Intrinsics:
         """From a 3×3 camera matrix (array-like)."""
         k = np.asarray(matrix, dtype=np.float64)
         if k.shape != (3, 3):
@@ -118,7 +121,7 @@ class Intrinsics:
         return cls(*values[:4], *size)
 
     @classmethod
-    def from_file(cls, path) -> Intrinsics:
+    def from_file(cls, path: str | os.PathLike[str]) -> Intrinsics:
         """Read a 3×3 matrix text file (Marigold-DC layout) or an Open3D camera JSON.
 
         Open3D's ``PinholeCameraIntrinsic`` JSON has ``width``, ``height`` and
@@ -151,7 +154,7 @@ class Intrinsics:
         return cls.from_matrix(matrix, data.get("width"), data.get("height"))
 
     @classmethod
-    def parse(cls, spec) -> Intrinsics:
+    def parse(cls, spec: IntrinsicsLike) -> Intrinsics:
         """Accept an :class:`Intrinsics`, a preset name, a file path, ``"fx,fy,cx,cy"``, a tuple,
         list or array of ``(fx, fy, cx, cy)`` (or ``(fx, fy, cx, cy, width, height)``), or a 3×3
         camera matrix."""
@@ -251,3 +254,9 @@ PRESETS: dict[str, Intrinsics] = {
     "primesense": _PRIMESENSE,
     "kinect": _PRIMESENSE,
 }
+
+
+#: What :meth:`Intrinsics.parse` (and every function taking ``intrinsics``) accepts: an
+#: :class:`Intrinsics`, a preset name or ``"fx,fy,cx,cy"``, a file path, four (or six) numbers,
+#: or a 3×3 camera matrix.
+IntrinsicsLike = Intrinsics | str | os.PathLike | ArrayLike

@@ -15,14 +15,20 @@ This module knows no backend; the built-in ones register themselves in the modul
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Protocol, TypeVar, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import BackendError, BackendOutputError, GeosparseError, InvalidDepthError, PluginError
+from ..intrinsics import Intrinsics
 from ..registry import Registry
 from ..validation import as_depth, as_rgb
+
+#: A registered factory (a class or a function), returned as it is by the decorator.
+F = TypeVar("F", bound=Callable)
 
 __all__ = [
     "BACKENDS",
@@ -46,7 +52,9 @@ class CompletionBackend(Protocol):
 
     name: str
 
-    def complete(self, rgb: np.ndarray, sparse: np.ndarray, intrinsics=None) -> np.ndarray:
+    def complete(
+        self, rgb: np.ndarray, sparse: np.ndarray, intrinsics: Intrinsics | None = None
+    ) -> np.ndarray:
         """(H, W, 3) uint8 + (H, W) float32 sparse metres → (H, W) float32 dense metres."""
         ...
 
@@ -73,7 +81,9 @@ class Completion:
         return self.half_width_68 is not None
 
 
-def complete_with_uncertainty(backend: CompletionBackend, rgb, sparse, intrinsics=None) -> Completion:
+def complete_with_uncertainty(
+    backend: CompletionBackend, rgb: np.ndarray, sparse: np.ndarray, intrinsics: Intrinsics | None = None
+) -> Completion:
     """``backend``'s :class:`Completion` of one frame: its own ``complete_with_uncertainty``
     where it has one, otherwise its ``complete`` with no uncertainty; checked by
     :func:`check_completion` (every backend's output, built-in or not, goes through it).
@@ -194,7 +204,7 @@ def _check_map(values, shape: tuple, backend: str, what: str) -> None:
 BACKENDS = Registry("backend", title="completion backend", group="geosparse.backends")
 
 
-def register_backend(name: str):
+def register_backend(name: str) -> Callable[[F], F]:
     """Decorator registering a backend factory: a class or function whose annotated keyword
     parameters are the backend's options."""
     return BACKENDS.register(name)
@@ -222,7 +232,7 @@ def check_backend_spec(spec: str) -> tuple[str, dict]:
     return BACKENDS.check(spec)
 
 
-def get_backend(spec) -> CompletionBackend:
+def get_backend(spec: str | CompletionBackend) -> CompletionBackend:
     """Build a backend from ``"name:key=value,..."`` (or return a backend object as is).
 
     A backend from outside geosparse whose factory raises, or returns something without a
@@ -243,7 +253,13 @@ def get_backend(spec) -> CompletionBackend:
     return backend
 
 
-def complete(rgb, sparse, intrinsics=None, *, backend="nearest") -> np.ndarray:
+def complete(
+    rgb: ArrayLike,
+    sparse: ArrayLike,
+    intrinsics: Intrinsics | None = None,
+    *,
+    backend: str | CompletionBackend = "nearest",
+) -> np.ndarray:
     """Complete ``sparse`` depth guided by ``rgb`` with the named backend.
 
     Examples
@@ -263,7 +279,7 @@ def complete(rgb, sparse, intrinsics=None, *, backend="nearest") -> np.ndarray:
     return complete_with_uncertainty(get_backend(backend), rgb, sparse, intrinsics).depth
 
 
-def check_inputs(rgb, sparse) -> tuple[np.ndarray, np.ndarray]:
+def check_inputs(rgb: ArrayLike, sparse: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Validate a backend's inputs: uint8 RGB and float32 sparse metres of one size."""
     sparse = as_depth(sparse, name="sparse depth")
     rgb = as_rgb(rgb, sparse)

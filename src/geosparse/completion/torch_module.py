@@ -27,8 +27,9 @@ not when this module is.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 
@@ -40,9 +41,13 @@ from ..errors import (
     ModelUnavailableError,
     PluginError,
 )
+from ..intrinsics import Intrinsics
 from ..options import POSITIVE, Range
 from ..plugins import load_target
 from .registry import register_backend
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["TorchModuleBackend", "load_state", "INPUTS", "IMAGENET_MEAN", "IMAGENET_STD"]
 
@@ -75,9 +80,9 @@ class TorchModuleBackend:
 
     def __init__(
         self,
-        module,
+        module: torch.nn.Module,
         *,
-        inputs=("rgb", "sparse"),
+        inputs: Sequence[str] = ("rgb", "sparse"),
         rgb: RgbNormalisation = "unit",
         depth_scale: float = 1.0,
         device: str = "cpu",
@@ -88,7 +93,7 @@ class TorchModuleBackend:
         strict: bool = True,
         unsafe_pickle: bool = False,
         name: str = "torch-module",
-    ):
+    ) -> None:
         import torch
 
         self.name = name
@@ -115,7 +120,9 @@ class TorchModuleBackend:
             _load_into(module, state, weights, strict)
         self.module = module.to(self.device, self.dtype).eval()
 
-    def complete(self, rgb, sparse, intrinsics=None) -> np.ndarray:
+    def complete(
+        self, rgb: np.ndarray, sparse: np.ndarray, intrinsics: Intrinsics | None = None
+    ) -> np.ndarray:
         """(H, W, 3) uint8 + (H, W) float32 metres → (H, W) float32 metres."""
         import torch
 

@@ -9,12 +9,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
 
 from ..errors import ShapeMismatchError
 from ..intrinsics import Intrinsics
 from ..registry import Registry
+
+#: A registered factory, returned as it is by the decorator.
+F = TypeVar("F", bound=Callable)
 
 __all__ = [
     "DATASETS",
@@ -73,7 +77,7 @@ class Frame:
 DATASETS = Registry("dataset", group="geosparse.datasets")
 
 
-def register_dataset(name: str):
+def register_dataset(name: str) -> Callable[[F], F]:
     """Decorator registering a dataset factory ``factory(**options) -> Sequence[Frame]``; its
     annotated parameters are the reader's options, checked like every other registry's."""
     return DATASETS.register(name)
@@ -98,7 +102,7 @@ def check_dataset_options(name: str, options: dict) -> dict:
     return DATASETS.check(name, **options)[1]
 
 
-def open_dataset(name: str, **options) -> Sequence[Frame]:
+def open_dataset(name: str, **options: Any) -> Sequence[Frame]:
     """Open the dataset registered as ``name`` with reader-specific options, checked first
     (:func:`check_dataset_options`).
 

@@ -8,16 +8,21 @@ sampler), as dicts, and as a pandas DataFrame when pandas is installed.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import ConfigError
-from ..executors import EXECUTORS
+from ..executors import EXECUTORS, Executor
 from ..options import parse_spec
 from .config import EvaluationConfig
 from .pipeline import run_evaluation
 from .report import Summary
+
+if TYPE_CHECKING:
+    import pandas
 
 __all__ = ["evaluate", "EvaluationResult"]
 
@@ -51,7 +56,7 @@ class EvaluationResult:
         return self.rows[index]
 
     @property
-    def dataframe(self):
+    def dataframe(self) -> pandas.DataFrame | None:
         """The rows as a ``pandas.DataFrame``, or None when pandas is not installed."""
         try:
             import pandas
@@ -63,7 +68,7 @@ class EvaluationResult:
 def evaluate(
     dataset: str,
     *,
-    out,
+    out: str | os.PathLike,
     samplers: Sequence[str] = ("uniform", "geometry"),
     backends: Sequence[str] = ("colorization",),
     k: Sequence[int] | int = (100, 200, 300, 500),
@@ -73,7 +78,7 @@ def evaluate(
     limit: int | None = None,
     sample_from: str = "depth",
     exclude_sampled: bool = False,
-    executor="local",
+    executor: str | Executor = "local",
     unit_timeout_s: float | None = None,
     figures: int = 0,
     plots: bool = False,

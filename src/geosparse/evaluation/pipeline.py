@@ -16,6 +16,12 @@ succeeded there are no figures; the tables say so and run.json is written all th
 
 from __future__ import annotations
 
+import os
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..executors import Executor
+
 import time
 
 from ..outputs import OutputSet
@@ -27,7 +33,9 @@ from .runner import EvaluationJob, evaluate_pending, run_folder
 __all__ = ["run_evaluation"]
 
 
-def run_evaluation(config: EvaluationConfig, out_dir, executor=None) -> Summary:
+def run_evaluation(
+    config: EvaluationConfig, out_dir: str | os.PathLike, executor: Executor | None = None
+) -> Summary:
     """Run (or resume) the evaluation into ``out_dir``; write its report and figures.
 
     ``executor`` runs the frames (default :class:`~geosparse.executors.LocalExecutor`); the

@@ -19,6 +19,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import stats
 
 from ..errors import ConfigError
@@ -82,7 +83,7 @@ def bootstrap_mean_ci(
 
 
 def paired_bootstrap_ci(
-    a, b, *, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0
+    a: ArrayLike, b: ArrayLike, *, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0
 ) -> tuple[float, float, float]:
     """Mean of A − B and its percentile bootstrap CI (frames resampled with replacement).
 
@@ -97,7 +98,7 @@ def paired_bootstrap_ci(
     return float(diff.mean()) if diff.size else float("nan"), low, high
 
 
-def wilcoxon_p(a, b) -> float:
+def wilcoxon_p(a: ArrayLike, b: ArrayLike) -> float:
     """Two-sided Wilcoxon signed-rank p-value of A − B; 1.0 when all differences are 0.
 
     NaN with fewer than one pair. With few pairs the test cannot reach small p-values (with 3
@@ -114,7 +115,7 @@ def wilcoxon_p(a, b) -> float:
 
 
 def compare_paired(
-    a, b, *, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0
+    a: ArrayLike, b: ArrayLike, *, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0
 ) -> PairedComparison:
     """Bootstrap CI and Wilcoxon test of the paired difference A − B.
 

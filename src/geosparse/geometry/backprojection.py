@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..intrinsics import Intrinsics
+from ..intrinsics import Intrinsics, IntrinsicsLike
 from ..validation import as_depth, check_intrinsics
 
 __all__ = ["backproject", "pixel_rays"]
@@ -30,7 +31,7 @@ def pixel_rays(height: int, width: int, intrinsics: Intrinsics) -> tuple[np.ndar
     return xn[None, :], yn[:, None]
 
 
-def backproject(depth, intrinsics, *, allow_nonfinite: bool = False) -> np.ndarray:
+def backproject(depth: ArrayLike, intrinsics: IntrinsicsLike, *, allow_nonfinite: bool = False) -> np.ndarray:
     """Back-project a depth map: ``p = D(u, v) · K⁻¹ [u, v, 1]ᵀ``.
 
     Parameters
@@ -55,7 +56,8 @@ def backproject(depth, intrinsics, *, allow_nonfinite: bool = False) -> np.ndarr
     """
     depth = as_depth(depth, allow_nonfinite=allow_nonfinite)
     intr = check_intrinsics(intrinsics, depth)
-    xn, yn = pixel_rays(*depth.shape, intr)
+    height, width = depth.shape
+    xn, yn = pixel_rays(height, width, intr)
     points = np.empty(depth.shape + (3,), dtype=np.float32)
     np.multiply(xn.astype(np.float32), depth, out=points[..., 0])
     np.multiply(yn.astype(np.float32), depth, out=points[..., 1])

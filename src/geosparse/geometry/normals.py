@@ -34,8 +34,10 @@ from typing import Annotated
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
+from ..intrinsics import Intrinsics, IntrinsicsLike
 from ..options import ODD, POSITIVE, Range, check_fields
 from ..validation import as_depth, check_intrinsics
 from .backprojection import pixel_rays
@@ -135,8 +137,8 @@ class SurfaceNormals:
 
 
 def estimate_normals(
-    depth,
-    intrinsics,
+    depth: ArrayLike,
+    intrinsics: IntrinsicsLike,
     *,
     window: int = DEFAULT_NORMALS.window,
     radius: float | None = DEFAULT_NORMALS.radius,
@@ -179,7 +181,7 @@ def estimate_normals(
     if options.radius is None:
         check_window_fits(options.window, depth.shape)
         ref = reference_point(depth, xn, yn)
-        args = (depth, xn, yn, options.window // 2, options.min_points, ref)
+        args: tuple = (depth, xn, yn, options.window // 2, options.min_points, ref)
         kernels = (window_band, window_bands)
     else:
         planes = radius_planes(depth, xn, yn)
@@ -195,7 +197,7 @@ def estimate_normals(
     return SurfaceNormals(normals, curvature, valid, points, options, cosine)
 
 
-def float32_rays(shape: tuple[int, int], intrinsics) -> tuple[np.ndarray, np.ndarray]:
+def float32_rays(shape: tuple[int, int], intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     """(W,) and (H,) float32 normalised image coordinates (u − cx)/fx and (v − cy)/fy of
     :func:`~geosparse.geometry.backprojection.pixel_rays`: in float32, as backproject() multiplies
     them, so that the kernels' points agree with it bit for bit."""
@@ -239,7 +241,8 @@ def _allocate(height: int, width: int) -> tuple[np.ndarray, ...]:
     )
     sizes = [math.prod(shape) * np.dtype(dtype).itemsize for shape, dtype in layout]
     block = np.empty(sum(sizes), dtype=np.uint8)
-    arrays, start = [], 0
+    arrays: list[np.ndarray] = []
+    start = 0
     for (shape, dtype), size in zip(layout, sizes):
         arrays.append(block[start : start + size].view(dtype).reshape(shape))
         start += size

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
+from ..intrinsics import IntrinsicsLike
 from ..validation import as_depth, check_intrinsics
 from .normals import check_window_fits, float32_rays
 from .pca import (
@@ -114,7 +116,9 @@ def cosines_at(depth, xn, yn, half, min_points, ref, pixels, out):
             out[start + lane] = scratch[Q_COS * CHUNK + lane]
 
 
-def view_cosine_at(depth, intrinsics, pixels, *, window: int = 5, min_points: int = 5) -> np.ndarray:
+def view_cosine_at(
+    depth: ArrayLike, intrinsics: IntrinsicsLike, pixels: ArrayLike, *, window: int = 5, min_points: int = 5
+) -> np.ndarray:
     """(M,) float32 view cosine |nᵀp|/‖p‖ of the window-mode PCA normal at the flat pixel
     indices ``pixels`` of ``depth`` ((H, W) metres, 0/NaN/inf = missing); 0 where a pixel gets
     no normal. Equals ``estimate_normals(depth, intrinsics, window=window,

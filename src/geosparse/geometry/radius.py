@@ -8,6 +8,7 @@ then solved by :func:`.pca.solve_chunk`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -77,7 +78,11 @@ def _masked_moments(x, y, z, px, py, pz, r2):
     return (1.0 if inside else 0.0), dx, dy, dz, dx * dx, dx * dy, dx * dz, dy * dy, dy * dz, dz * dz
 
 
-@numba.njit(**dict(JIT, fastmath={"contract", "reassoc"}))  # reassoc: vectorised sums
+#: The kernel settings of the candidate sums: "reassoc" lets the compiler vectorise the sums.
+_SUMS: dict[str, Any] = dict(JIT, fastmath={"contract", "reassoc"})
+
+
+@numba.njit(**_SUMS)
 def _ball_moments(planes, rows, u_lo, span, px, py, pz, r2):
     """Moments about p of the candidates within √r2 among columns u_lo … u_lo + span − 1 of
     the _ROWS_AT_ONCE rows ``rows`` (the last row of ``planes`` is far away: padding)."""

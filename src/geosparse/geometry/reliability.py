@@ -13,11 +13,13 @@ import dataclasses
 from typing import Annotated, TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
+from ..intrinsics import IntrinsicsLike
 from ..options import Range, check_value, field_annotations
 from .normals import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
-from .reliability_terms import ReliabilityTerms
+from .reliability_terms import DistanceLaw, ReliabilityTerms, SemanticSource
 
 __all__ = ["reliability", "angle_score", "DEFAULT_BETA", "Beta", "ReliabilityOptions"]
 
@@ -31,13 +33,14 @@ Beta = Annotated[float, Range(1)]
 #: The options of the score, by name, as the samplers take them: ``beta``, the neighbourhood
 #: (the fields of :class:`~geosparse.geometry.normals.NormalOptions`) and the optional terms (the fields
 #: of :class:`~geosparse.geometry.reliability_terms.ReliabilityTerms`).
+# the functional form, since the keys are the dataclasses' fields (mypy reads only literal keys)
 ReliabilityOptions = TypedDict(
     "ReliabilityOptions",
-    {"beta": Beta, **field_annotations(NormalOptions), **field_annotations(ReliabilityTerms)},
+    {"beta": Beta, **field_annotations(NormalOptions), **field_annotations(ReliabilityTerms)},  # type: ignore[misc]
     total=False,
 )
 #: What each option is when it is not given (:meth:`geosparse.options.OptionSpec.explicit`).
-ReliabilityOptions.__option_defaults__ = {
+ReliabilityOptions.__option_defaults__ = {  # type: ignore[attr-defined]
     "beta": DEFAULT_BETA,
     **{f.name: f.default for f in dataclasses.fields(NormalOptions) if f.default is not dataclasses.MISSING},
     **{
@@ -66,19 +69,19 @@ def angle_score(normals: SurfaceNormals, beta: float = DEFAULT_BETA) -> np.ndarr
 
 
 def reliability(
-    depth,
-    intrinsics=None,
+    depth: ArrayLike | SurfaceNormals,
+    intrinsics: IntrinsicsLike | None = None,
     *,
     beta: float = DEFAULT_BETA,
     window: int = DEFAULT_NORMALS.window,
     radius: float | None = DEFAULT_NORMALS.radius,
     min_points: int = DEFAULT_NORMALS.min_points,
-    labels=None,
+    labels: ArrayLike | None = None,
     curvature: float | None = None,
-    distance=None,
+    distance: DistanceLaw | None = None,
     edges: float | None = None,
     edge_threshold: float = ReliabilityTerms.edge_threshold,
-    semantic=None,
+    semantic: SemanticSource | None = None,
 ) -> np.ndarray:
     """The paper's reliability score ``cos^β θ`` of every pixel, times the optional terms.
 
@@ -122,5 +125,5 @@ def reliability(
     score = angle_score(normals, beta)
     terms = ReliabilityTerms(curvature, distance, edges, edge_threshold, semantic)
     if terms.active:
-        score *= terms.factor(normals, labels)
+        score *= terms.factor(normals, None if labels is None else np.asarray(labels))
     return score

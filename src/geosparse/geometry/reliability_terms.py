@@ -37,11 +37,12 @@ Terms (formulas; κ, z, d, c are per pixel):
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
 import numpy as np
 
@@ -69,6 +70,8 @@ _NYU40_FILE = "semantic_reliability_nyu40.json"
 
 #: The distance term's law: the Kinect noise model, or the exponent p of (z_min/z)^p.
 DistanceLaw = Literal["kinect"] | Annotated[float, POSITIVE]
+#: What names a semantic table: ``"nyu40"``, a JSON file, a {class id: value} mapping or a table.
+SemanticSource = Union[str, os.PathLike, Mapping, "SemanticTable"]
 
 
 # ----------------------------------------------------------------------------- curvature
@@ -220,7 +223,7 @@ def table_from_class_names(
     return SemanticTable(values, default, "from class names")
 
 
-def load_semantic_table(source) -> SemanticTable:
+def load_semantic_table(source: SemanticSource) -> SemanticTable:
     """The semantic table named by ``source``.
 
     ``source`` : ``"nyu40"`` (the shipped prior, labels in NYU 40-class ids), a path to a JSON

@@ -18,20 +18,25 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..defaults import DEFAULT_SAMPLER
 from ..errors import ConfigError, GeosparseError, NotEnoughPixelsError, Remedy
 from ..geometry import DEFAULT_NORMALS, NormalOptions, SurfaceNormals, estimate_normals
-from ..intrinsics import Intrinsics
+from ..intrinsics import Intrinsics, IntrinsicsLike
 from ..limits import check_count
 from ..options import format_spec, parse_spec
 from ..registry import Registry
 from ..validation import as_depth, as_rgb, check_intrinsics, check_same_size, check_seed
 
+#: What seeds a draw: an integer, a :class:`numpy.random.SeedSequence`, or None (fresh OS entropy).
+SeedLike = int | np.random.SeedSequence | None
+
 __all__ = [
+    "SeedLike",
     "SAMPLERS",
     "SparseSample",
     "SampleRequest",
@@ -203,7 +208,7 @@ def resolved_sampler_spec(spec: str) -> str:
         return format_spec(name, options)
 
 
-def make_rng(seed=None, rng: np.random.Generator | None = None) -> np.random.Generator:
+def make_rng(seed: SeedLike = None, rng: np.random.Generator | None = None) -> np.random.Generator:
     """The generator to use: ``rng`` if given, else one seeded with ``seed``."""
     if rng is not None and seed is not None:
         raise ConfigError("give either seed or rng, not both")
@@ -215,20 +220,20 @@ def make_rng(seed=None, rng: np.random.Generator | None = None) -> np.random.Gen
 
 
 def sample(
-    depth,
+    depth: ArrayLike,
     k: int,
     *,
     sampler: str = DEFAULT_SAMPLER,
-    intrinsics=None,
-    seed=None,
+    intrinsics: IntrinsicsLike | None = None,
+    seed: SeedLike = None,
     rng: np.random.Generator | None = None,
-    rgb=None,
-    labels=None,
+    rgb: ArrayLike | None = None,
+    labels: ArrayLike | None = None,
     normals: SurfaceNormals | None = None,
-    given=None,
+    given: ArrayLike | None = None,
     allow_fewer: bool = False,
     allow_nonfinite: bool = False,
-    **options,
+    **options: Any,
 ) -> SparseSample:
     """Draw K distinct pixels of ``depth`` with the named sampler.
 

@@ -10,7 +10,11 @@ from ..errors import IntrinsicsError, InvalidDepthError, ShapeMismatchError
 from ..geometry import NormalOptions, check_window_fits
 from ..intrinsics import Intrinsics
 
-__all__ = ["as_depth_batch", "intrinsics_batch"]
+__all__ = ["as_depth_batch", "intrinsics_batch", "BatchIntrinsics"]
+
+#: The intrinsics of a batch: one :class:`Intrinsics` for all, one per sample, or a (B, 4) tensor
+#: ``fx, fy, cx, cy`` (pixels).
+BatchIntrinsics = Intrinsics | Sequence[Intrinsics] | torch.Tensor
 
 
 def as_depth_batch(depth, *, allow_nonfinite: bool = False) -> torch.Tensor:
@@ -50,7 +54,7 @@ def as_depth_batch(depth, *, allow_nonfinite: bool = False) -> torch.Tensor:
     return depth
 
 
-def intrinsics_batch(intrinsics, depth: torch.Tensor) -> torch.Tensor:
+def intrinsics_batch(intrinsics: BatchIntrinsics, depth: torch.Tensor) -> torch.Tensor:
     """Per-sample intrinsics as a float64 (B, 4) tensor ``fx, fy, cx, cy`` on depth's device.
 
     ``intrinsics`` is one :class:`~geosparse.Intrinsics` (shared by the batch), a sequence of

@@ -27,7 +27,7 @@ import torch
 
 from ..geometry import DEFAULT_NORMALS
 from ..geometry.pca import DEGENERACY_RATIO, ROOT_STEPS, ROOT_TOLERANCE
-from ._checks import as_depth_batch, check_window, intrinsics_batch
+from ._checks import BatchIntrinsics, as_depth_batch, check_window, intrinsics_batch
 
 __all__ = ["BatchNormals", "estimate_normals", "backproject", "window_moments", "solve_moments", "CPU_CHUNK"]
 
@@ -81,8 +81,8 @@ def backproject(depth: torch.Tensor, intrinsics: torch.Tensor) -> torch.Tensor:
 
 @torch.no_grad()
 def estimate_normals(
-    depth,
-    intrinsics,
+    depth: torch.Tensor,
+    intrinsics: BatchIntrinsics,
     *,
     window: int = DEFAULT_NORMALS.window,
     min_points: int = DEFAULT_NORMALS.min_points,

@@ -7,6 +7,7 @@ import torch
 from ..errors import ConfigError
 from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS, Beta
 from ..options import check_value
+from ._checks import BatchIntrinsics
 from .normals import BatchNormals, estimate_normals
 
 __all__ = ["reliability", "angle_score"]
@@ -18,8 +19,8 @@ def angle_score(normals: BatchNormals, beta: float = DEFAULT_BETA) -> torch.Tens
 
 
 def reliability(
-    depth,
-    intrinsics=None,
+    depth: torch.Tensor,
+    intrinsics: BatchIntrinsics | None = None,
     *,
     beta: float = DEFAULT_BETA,
     window: int = DEFAULT_NORMALS.window,

@@ -20,7 +20,7 @@ from ..geometry import DEFAULT_BETA, DEFAULT_NORMALS
 from ..limits import check_count
 from ..options import check_value, parse_spec
 from ..samplers.spatial import MinDistance
-from ._checks import as_depth_batch
+from ._checks import BatchIntrinsics, as_depth_batch
 from .normals import estimate_normals
 from .reliability import angle_score
 from .spatial import poisson_disk_draws, stratified_draws
@@ -114,11 +114,11 @@ def weighted_without_replacement(
 
 @torch.no_grad()
 def sample(
-    depth,
+    depth: torch.Tensor,
     k: int,
     *,
     sampler: str = DEFAULT_SAMPLER,
-    intrinsics=None,
+    intrinsics: BatchIntrinsics | None = None,
     generator: torch.Generator | None = None,
     beta: float = DEFAULT_BETA,
     window: int = DEFAULT_NORMALS.window,

@@ -15,6 +15,7 @@ started with and every epoch repeats the first one's samples.
 from __future__ import annotations
 
 import inspect
+from typing import Any
 
 import numpy as np
 import torch
@@ -81,14 +82,14 @@ class SparseDepthTransform:
 
     def __init__(
         self,
-        k,
+        k: int | tuple[int, int],
         sampler: str = DEFAULT_SAMPLER,
         *,
         seed: int = 0,
         with_reliability: bool = False,
         with_mask: bool = False,
-        **sampler_options,
-    ):
+        **sampler_options: Any,
+    ) -> None:
         self.k_range = _check_k(k)
         name, spec_options = parse_spec(sampler)
         if name not in available_samplers():
