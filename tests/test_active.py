@@ -205,6 +205,7 @@ def test_same_seed_same_draw_other_seed_other_draw():
     assert draws[0].k == 60 and (draws[0].values == depth[draws[0].rows, draws[0].cols]).all()
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:learned. a 64x48 frame")
 def test_learned_backend_draws_reproducibly():
     pytest.importorskip("torch")

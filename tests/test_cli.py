@@ -208,6 +208,7 @@ def test_scale_warning_is_one_line(capsys, tmp_path):
     assert err.startswith("warning: ") and "--depth-scale" in err
 
 
+@pytest.mark.slow
 def test_entry_point_runs():
     proc = subprocess.run(
         [sys.executable, "-m", "geosparse", "sample", "--help"], capture_output=True, text=True

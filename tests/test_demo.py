@@ -22,6 +22,7 @@ TINY = dict(
 )
 
 
+@pytest.mark.slow
 def test_demo_runs_both_protocols_and_resumes(tmp_path):
     result = run_demo(DemoConfig(**TINY), tmp_path)
     assert set(result.summaries) == {"gt", "sensor"} and result.n_failed == 0
@@ -47,6 +48,7 @@ def test_demo_runs_both_protocols_and_resumes(tmp_path):
     assert (tmp_path / "sensor" / "results.jsonl").read_text() == before
 
 
+@pytest.mark.slow
 def test_demo_cli(tmp_path, capsys):
     code = main(
         [

@@ -115,6 +115,7 @@ def _planes_config(**changes) -> EvaluationConfig:
     return EvaluationConfig(**{**base, **changes})
 
 
+@pytest.mark.slow
 def test_ray_gives_the_records_and_summary_of_local(cluster, tmp_path, capsys):
     args = [
         "evaluate",
@@ -192,6 +193,7 @@ class _KillingSession:
         self.session.close()
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_frame_leaves_every_unit_exactly_once(cluster, tmp_path):
     config = _planes_config()
     executor = _KillFirstHolder(RayExecutor(workers=2))
@@ -209,6 +211,7 @@ def test_a_worker_killed_mid_frame_leaves_every_unit_exactly_once(cluster, tmp_p
     assert {unit_key(r)[:4]: r["mae"] for r in records} == pytest.approx(expected, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_a_frame_that_keeps_killing_workers_is_recorded_failed(cluster, tmp_path):
     # the last frame: the surviving worker takes the retry, no replacement needs to be waited for
     config = _planes_config(dataset_options={"crash": "p2"}, backends=("nearest",), ks=(5,), seeds=(0,))
@@ -237,6 +240,7 @@ run_evaluation(EvaluationConfig(**config), out, executor=RayExecutor(workers=2))
 """
 
 
+@pytest.mark.slow
 def test_a_killed_driver_resumes_to_the_summary_of_an_uninterrupted_run(cluster, tmp_path):
     settings = dict(
         dataset="crashing-planes",
@@ -275,6 +279,7 @@ def test_a_killed_driver_resumes_to_the_summary_of_an_uninterrupted_run(cluster,
         assert (out / name).read_text() == (tmp_path / "whole" / name).read_text()
 
 
+@pytest.mark.slow
 def test_sample_dataset_writes_the_same_files_with_either_executor(cluster, tmp_path):
     args = [
         "sample-dataset",

@@ -63,6 +63,7 @@ def _lines(out: Path) -> list[str]:
     return (out / RESULTS_FILE).read_text().splitlines()
 
 
+@pytest.mark.slow
 def test_records_cover_the_grid_and_report_is_written(tmp_path):
     summary = run_evaluation(_config(figures=1, plots=True), tmp_path)
     records = [json.loads(line) for line in _lines(tmp_path)]

@@ -278,6 +278,7 @@ def test_shipped_model_is_in_the_package_and_describes_itself():
     assert training["command"][:2] == ["geosparse", "train"] and training["step"] > 0
 
 
+@pytest.mark.slow
 def test_shipped_model_completes_held_out_frames_better_than_linear():
     frames = open_dataset("synthetic", frames=3, seed=0, protocol="gt", width=160, height=120)
     backend, linear = get_backend("learned"), LinearBackend()
@@ -361,6 +362,7 @@ def _model_tensors(path):
     return checkpoint.model_tensors, checkpoint.optimizer_tensors
 
 
+@pytest.mark.slow
 def test_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tmp_path):
     whole = train(tiny_config(tmp_path / "whole"))
     assert whole.steps == 6 and whole.resumed_from == 0
@@ -391,6 +393,7 @@ def test_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tmp_path):
     assert again.steps == 6 and again.resumed_from == 6
 
 
+@pytest.mark.slow
 def test_training_depends_on_the_seed(tmp_path):
     a = train(tiny_config(tmp_path / "a", steps=2, validate_every=2, checkpoint_every=2))
     b = train(tiny_config(tmp_path / "b", steps=2, validate_every=2, checkpoint_every=2, seed=1))
@@ -408,6 +411,7 @@ def test_resume_refuses_other_settings(tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_tiny_model_overfits_a_few_frames_far_below_linear(tmp_path):
     # four fixed scenes, fresh sparse points every epoch: the loop must learn the scenes from
     # their images (measured: 0.54 of linear's MAE; an untrained model is the nearest fill, ≈ 1.05)

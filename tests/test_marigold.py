@@ -171,6 +171,7 @@ def test_guidance_fits_the_sparse_depth(pipe, resolution):
     assert guided_points < 0.5 * plain_points
 
 
+@pytest.mark.slow
 def test_more_sparse_points_fit_the_scene_better(pipe):
     _, few_dense = _errors(pipe, 10, guidance=True)
     _, many_dense = _errors(pipe, 160, guidance=True)

@@ -42,6 +42,7 @@ def _comparable(record):
     return {k: v for k, v in record.items() if not k.startswith("time_") and k != "traceback"}
 
 
+@pytest.mark.slow
 def test_a_plugin_gives_the_same_records_on_ray_as_locally(tmp_path):
     folder = _npz_folder(tmp_path / "frames")
     env = plugin_env(install_example(tmp_path / "site"))
@@ -85,6 +86,7 @@ def test_a_plugin_gives_the_same_records_on_ray_as_locally(tmp_path):
     assert executor["name"] == "ray" and sum(executor["units_by_worker"].values()) == 48
 
 
+@pytest.mark.slow
 def test_a_plugin_missing_on_the_workers_is_one_error_line_not_a_hang(tmp_path):
     """The driver finds the plugin (its folder put on sys.path by the script), the workers do not."""
     folder = _npz_folder(tmp_path / "frames")

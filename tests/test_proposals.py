@@ -26,6 +26,7 @@ from .conftest import render_sphere, small_intrinsics
 from .exact_laws import fit_p_value, successive_draw_law, tilted_plane
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),

@@ -71,6 +71,7 @@ def test_the_watchdog_kills_the_marked_processes_that_ignore_sigterm_when_its_pi
 ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'geosparse[ray]')")
 
 
+@pytest.mark.slow
 def test_a_local_ray_started_by_the_command_dies_with_its_killed_driver(tmp_path):
     mark = secrets.token_hex(8)
     sessions_dir = Path(tempfile.mkdtemp(prefix="gs-ray-"))  # short: Ray's socket paths have a limit
