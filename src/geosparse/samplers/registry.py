@@ -274,7 +274,7 @@ def sample(
     >>> again = sample(depth, 3, sampler="uniform", seed=0)
     >>> bool((again.rows == drawn.rows).all() and (again.cols == drawn.cols).all())  # same seed
     True
-    >>> weighted = sample(depth, 3, intrinsics=intr, seed=0)  # the paper's geometry sampler
+    >>> weighted = sample(depth, 3, sampler="geometry", intrinsics=intr, seed=0)  # the paper's sampler
     >>> weighted.sampler, weighted.weights.shape
     ('geometry', (4, 5))
     """
