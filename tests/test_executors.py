@@ -134,6 +134,7 @@ def test_worker_processes_run_every_unit_once_with_one_thread_each():
     assert described["workers"] == 2 and described["processes"] and described["threads_per_worker"] == 1
 
 
+@pytest.mark.slow
 def test_a_frame_that_kills_its_worker_is_retried_then_lost_and_the_others_complete():
     from geosparse.executors import MAX_RETRIES
 
@@ -176,6 +177,7 @@ def test_local_workers_must_be_positive():
         LocalExecutor(workers=0)
 
 
+@pytest.mark.slow
 def test_an_evaluation_in_worker_processes_records_what_one_process_does(tmp_path):
     import json
 
