@@ -270,6 +270,9 @@ def test_canny_thresholds_are_slopes_per_pixel():
     assert edges.sum() == 20 and (edges.sum(axis=1) == 1).all()
     assert not canny_edges(_step_image([below] * 20)).any(), "a weak edge alone is dropped"
     assert not canny_edges(_step_image([0.7 * CANNY_HIGH / slope] * 20)).any()
+    # the same along the other axis: a horizontal step
+    assert canny_edges(_step_image([above] * 20).T).sum() == 20
+    assert not canny_edges(_step_image([below] * 20).T).any()
 
 
 def test_hysteresis_keeps_weak_edges_connected_to_strong_ones_eight_connected():

@@ -196,3 +196,82 @@ def test_every_report_number_is_reproducible():
     assert first.rows == again.rows and first.comparisons == again.comparisons
     numbers = [v for row in first.comparisons for v in row.values() if isinstance(v, float)]
     assert numbers and not np.isnan(numbers).all()
+
+
+# ----------------------------------------------------------------------------- defaults and edge cases
+def test_the_documented_defaults_are_a_95_percent_ci_of_10000_resamples_from_seed_0():
+    values = np.array([0.3, 0.1, 0.7, 0.2, 0.5])
+    other = np.array([0.2, 0.2, 0.4, 0.1, 0.6])
+    explicit = dict(confidence=0.95, n_resamples=10000, seed=0)
+    assert bootstrap_mean_ci(values) == bootstrap_mean_ci(values, **explicit)
+    assert paired_bootstrap_ci(values, other) == paired_bootstrap_ci(values, other, **explicit)
+    assert compare_paired(values, other) == compare_paired(values, other, **explicit)
+    groups = [[v, v + 0.1] for v in values]
+    others = [[v] for v in other]
+    assert hierarchical_bootstrap_ci(groups) == hierarchical_bootstrap_ci(groups, **explicit)
+    assert hierarchical_difference_ci(groups, others) == hierarchical_difference_ci(
+        groups, others, **explicit
+    )
+    (default,) = hierarchical_bootstrap_means(groups)
+    (explicit_draws,) = hierarchical_bootstrap_means(groups, n_resamples=10000, seed=0)
+    np.testing.assert_array_equal(default, explicit_draws)
+
+
+def test_empty_and_single_values():
+    assert all(np.isnan(v) for v in bootstrap_mean_ci([]))
+    assert bootstrap_mean_ci([0.3]) == (0.3, 0.3)
+    assert all(np.isnan(v) for v in paired_bootstrap_ci([], []))
+    assert paired_bootstrap_ci([0.5], [0.25]) == (0.25, 0.25, 0.25)
+    empty = compare_paired([], [])
+    assert empty.n == 0 and all(np.isnan(v) for v in (empty.mean_difference, empty.ci_low, empty.p_value))
+    assert not empty.significant
+
+
+@pytest.mark.parametrize("confidence", [0.0, 1.0, 1.5, -0.2])
+def test_a_confidence_outside_0_1_is_refused(confidence):
+    from geosparse.errors import ConfigError
+
+    calls = [
+        lambda: bootstrap_mean_ci([0.1, 0.2], confidence=confidence),
+        lambda: compare_paired([0.1, 0.2], [0.0, 0.3], confidence=confidence),
+        lambda: hierarchical_bootstrap_ci([[0.1], [0.2]], confidence=confidence, n_resamples=10),
+        lambda: hierarchical_difference_ci(
+            [[0.1], [0.2]], [[0.0], [0.1]], confidence=confidence, n_resamples=10
+        ),
+    ]
+    for call in calls:
+        with pytest.raises(ConfigError, match="confidence must lie in"):
+            call()
+
+
+def test_paired_functions_pass_on_their_level_resamples_and_seed():
+    rng = np.random.default_rng(9)
+    a, b = rng.normal(1.0, 0.3, 30), rng.normal(0.9, 0.3, 30)
+    diff = a - b
+    for call in (paired_bootstrap_ci, lambda x, y, **kw: compare_paired(x, y, **kw)):
+        for options in ({"seed": 4}, {"confidence": 0.5}, {"n_resamples": 37}):
+            result = call(a, b, **options)
+            low, high = bootstrap_mean_ci(diff, **options)
+            got = result[1:] if isinstance(result, tuple) else (result.ci_low, result.ci_high)
+            assert got == (low, high), options
+        assert call(a, b, seed=4) != call(a, b, seed=5)
+
+
+def test_wilcoxon_of_equal_non_zero_differences():
+    # all differences +1: the ranks tie, every sign pattern is equally likely; two-sided exact p
+    # of the extreme pattern among 2^3 is 2/8
+    assert wilcoxon_p([2.0, 3.0, 4.0], [1.0, 2.0, 3.0]) == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("n, zeros", [(12, 3), (30, 6), (60, 10)])
+def test_wilcoxon_with_zeros_is_the_normal_approximation_over_the_non_zero_differences(n, zeros):
+    # with zero differences scipy's test uses the normal approximation; the zeros are dropped
+    # before ranking (ranking them, Pratt's way, or splitting them between the signs gives
+    # other p-values: 0.012 and 0.012 instead of 0.016 at n = 30)
+    diff = np.r_[np.zeros(zeros), np.random.default_rng(n).normal(0.3, 1.0, n)]
+    non_zero = diff[diff != 0]
+    m = non_zero.size
+    ranks = stats.rankdata(np.abs(non_zero))
+    z = (ranks[non_zero > 0].sum() - m * (m + 1) / 4) / np.sqrt(m * (m + 1) * (2 * m + 1) / 24)
+    base = np.linspace(1.0, 2.0, diff.size)
+    assert wilcoxon_p(base + diff, base) == pytest.approx(2 * stats.norm.sf(abs(z)), rel=1e-6)
