@@ -275,3 +275,28 @@ def test_wilcoxon_with_zeros_is_the_normal_approximation_over_the_non_zero_diffe
     z = (ranks[non_zero > 0].sum() - m * (m + 1) / 4) / np.sqrt(m * (m + 1) * (2 * m + 1) / 24)
     base = np.linspace(1.0, 2.0, diff.size)
     assert wilcoxon_p(base + diff, base) == pytest.approx(2 * stats.norm.sf(abs(z)), rel=1e-6)
+
+
+def test_hierarchical_means_of_no_arm_and_of_no_frame():
+    assert hierarchical_bootstrap_means() == []
+    (empty,) = hierarchical_bootstrap_means([], n_resamples=5)
+    assert empty.shape == (5,) and np.isnan(empty).all()
+
+
+def test_hierarchical_cis_pass_on_their_resamples_and_check_both_arms():
+    rng = np.random.default_rng(2)
+    groups_a = [rng.uniform(0, 1, 3) for _ in range(6)]
+    groups_b = [rng.uniform(0, 1, 2) for _ in range(6)]
+    (draws,) = hierarchical_bootstrap_means(groups_a, n_resamples=37, seed=1)
+    expected = tuple(np.quantile(draws, [0.025, 0.975]))
+    ci = hierarchical_bootstrap_ci(groups_a, n_resamples=37, seed=1)
+    assert (ci.low, ci.high) == pytest.approx(expected, rel=1e-12)
+    da, db = hierarchical_bootstrap_means(groups_a, groups_b, n_resamples=37, seed=1)
+    expected = tuple(np.quantile(da - db, [0.025, 0.975]))
+    ci = hierarchical_difference_ci(groups_a, groups_b, n_resamples=37, seed=1)
+    assert (ci.low, ci.high) == pytest.approx(expected, rel=1e-12)
+    # one frame: one seed in A but three in B is still an interval (B's seeds vary)
+    ci = hierarchical_difference_ci([[0.2]], [[0.1, 0.3, 0.2]], n_resamples=50)
+    assert ci.reason == "" and ci.low < ci.high
+    none = hierarchical_difference_ci([[0.2]], [[0.3]])
+    assert np.isnan(none.low) and np.isnan(none.high)
