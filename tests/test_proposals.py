@@ -104,7 +104,7 @@ def test_draws_that_run_out_of_proposals_go_on_with_the_same_law():
     rng = np.random.default_rng(8)
     draws, by_proposal = [], 0
     for _ in range(3000):
-        s = gs.sample(depth, 2, intrinsics=intr, rng=rng)
+        s = gs.sample(depth, 2, sampler="geometry", intrinsics=intr, rng=rng)
         by_proposal += callable(s._weights)
         draws.append(tuple(s.rows * depth.shape[1] + s.cols))
     assert 300 < by_proposal < 2700
@@ -114,8 +114,8 @@ def test_draws_that_run_out_of_proposals_go_on_with_the_same_law():
 def test_too_few_reliable_pixels_raise_or_are_all_taken():
     depth, intr, _, flat = embedded_plane()
     with pytest.raises(NotEnoughPixelsError, match="only 6 pixels with a positive reliability"):
-        gs.sample(depth, 7, intrinsics=intr, seed=0)
-    s = gs.sample(depth, 7, intrinsics=intr, seed=0, allow_fewer=True)
+        gs.sample(depth, 7, sampler="geometry", intrinsics=intr, seed=0)
+    s = gs.sample(depth, 7, sampler="geometry", intrinsics=intr, seed=0, allow_fewer=True)
     assert sorted(s.rows * depth.shape[1] + s.cols) == sorted(flat)
 
 
