@@ -6,6 +6,8 @@ STAMP := $(VENV)/.installed
 EXTRAS := test,torch,marigold,ray,pandas
 BENCH_STAMP := $(VENV)/.installed-bench
 MUTATE_STAMP := $(VENV)/.installed-mutate
+# `make demo` needs only torch: it installs that much and leaves the test tools to `make test`.
+DEMO_STAMP := $(VENV)/.installed-demo
 
 # The lowest and the highest Python versions that pyproject.toml declares (its classifiers).
 PYTHON_OLDEST ?= 3.10
@@ -24,6 +26,13 @@ $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[$(EXTRAS)]'
+	touch $@
+
+$(DEMO_STAMP): pyproject.toml Makefile
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	test -f $(STAMP) -a $(STAMP) -nt pyproject.toml -a $(STAMP) -nt Makefile || { \
+		$(BIN)/python -m pip install --quiet --upgrade pip && \
+		$(BIN)/python -m pip install --quiet -e '.[torch]'; }
 	touch $@
 
 test: lint
@@ -54,7 +63,7 @@ typecheck: venv
 
 check: lint typecheck
 
-demo: venv
+demo: $(DEMO_STAMP)
 	$(BIN)/geosparse demo --out demo-output
 
 # Open3D (the benchmark's peer) needs two system libraries; this says which are missing and installs
