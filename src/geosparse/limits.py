@@ -74,23 +74,21 @@ def check_seed_value(value, name: str = "seed") -> int:
 
 def check_minutes(value, name: str = "minutes") -> float:
     """A training time: a finite number of minutes in (0, :data:`MAX_MINUTES`]."""
-    try:
-        return check_number(value, name, Range(0.0, MAX_MINUTES, open_low=True))
-    except ConfigError:
-        raise ConfigError(
-            f"{name} must be a finite number of minutes above 0 and at most {MAX_MINUTES} "
-            f"(a year), got {_shown(value)}"
-        ) from None
+    return _check_duration(value, name, MAX_MINUTES, f"minutes above 0 and at most {MAX_MINUTES}")
 
 
 def check_seconds(value, name: str) -> float:
     """A time limit: a finite number of seconds in (0, :data:`MAX_SECONDS`]."""
+    return _check_duration(value, name, MAX_SECONDS, f"seconds above 0 and at most {MAX_SECONDS:.0f}")
+
+
+def _check_duration(value, name: str, maximum: float, bounds: str) -> float:
+    """A finite duration in (0, maximum], with one message for every way it can be wrong."""
     try:
-        return check_number(value, name, Range(0.0, MAX_SECONDS, open_low=True))
+        return check_number(value, name, Range(0.0, maximum, open_low=True))
     except ConfigError:
         raise ConfigError(
-            f"{name} must be a finite number of seconds above 0 and at most {MAX_SECONDS:.0f} "
-            f"(a year), got {_shown(value)}"
+            f"{name} must be a finite number of {bounds} (a year), got {_shown(value)}"
         ) from None
 
 
